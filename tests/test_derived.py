@@ -57,11 +57,29 @@ def _set(d: dict, path: tuple, value: float) -> None:
     d[path[-1]] = value
 
 
+#: The kinds are drawn as combinations from a fixed list in which every registered kind appears:
+#: each combination a run reaches compiles the engine once (~20 s on 2 cores), so drawing
+#: controller, trigger and reference independently (hundreds of combinations) made this test the
+#: suite's longest; the extreme values, where the derived quantities break, are still drawn freely.
+#: Single-joint controllers are paired with single-actuator triggers as tests/test_network.py pairs
+#: them (the same combinations, compiled once for both); composites and vector laws with defaults.
+_SINGLE_C = sorted(k for k, c in CONTROLLERS.items() if CONTROLLERS.has(c, "eval"))
+_SINGLE_T = sorted(k for k, c in TRIGGERS.items()
+                   if TRIGGERS.has(c, "check") and getattr(c, "ACTUATORS", 1) == 1)
+KIND_SETS = [(c, t, "sines") for c, t in zip(_SINGLE_C, _SINGLE_T, strict=True)]
+KIND_SETS += [(c, "periodic", "sines") for c in sorted(set(CONTROLLERS) - set(_SINGLE_C))]
+KIND_SETS += [("etabtc", t, "sines") for t in sorted(set(TRIGGERS) - set(_SINGLE_T))]
+KIND_SETS += [("etabtc", "mixed", r) for r in sorted(set(REFERENCES) - {"sines"})]
+
+
+def test_kind_sets_cover_every_registered_kind():
+    for i, registry in enumerate((CONTROLLERS, TRIGGERS, REFERENCES)):
+        assert {s[i] for s in KIND_SETS} == set(registry)
+
+
 @st.composite
 def scenarios(draw):
-    ckind = draw(st.sampled_from(sorted(CONTROLLERS)))
-    tkind = draw(st.sampled_from(sorted(TRIGGERS)))
-    rkind = draw(st.sampled_from(sorted(REFERENCES)))
+    ckind, tkind, rkind = draw(st.sampled_from(KIND_SETS))
     backend = draw(st.sampled_from(["analytic", "analytic", "analytic", "mujoco"]))
     d = _base(ckind, tkind, rkind, draw(st.booleans()), backend)
     sections = {s: d[s] for s in ("plant", "controller", "trigger", "reference", "saturation")}

@@ -313,21 +313,27 @@ ONE_ACTUATOR_TRIGGERS = sorted(k for k, c in fj.TRIGGERS.items()
 ONE_JOINT_CONTROLLERS = sorted(k for k, c in fj.CONTROLLERS.items() if fj.CONTROLLERS.has(c, "eval"))
 
 
-@pytest.mark.parametrize("trigger", ONE_ACTUATOR_TRIGGERS)
-def test_every_controller_and_trigger_through_an_ideal_and_a_lossy_channel(trigger):
+#: every controller and every trigger, each exactly once: the channel acts on the held command
+#: after the trigger (engine.run_kernel), whatever produced it, so pairing them covers every kind
+#: without compiling all 36 combinations (each compiles the engine twice, ~20 s)
+PAIRS = list(zip(ONE_JOINT_CONTROLLERS, ONE_ACTUATOR_TRIGGERS, strict=True))
+
+
+@pytest.mark.parametrize("ctrl, trigger", PAIRS)
+def test_every_controller_and_trigger_through_an_ideal_and_a_lossy_channel(ctrl, trigger):
     assert len(ONE_ACTUATOR_TRIGGERS) == 6 and len(ONE_JOINT_CONTROLLERS) == 6
-    for ctrl in ONE_JOINT_CONTROLLERS:
-        over = {"sim.t_end": 0.05, "sim.sample_period": 1e-3, "sim.controller_integration": "sampled",
-                "controller.kind": ctrl, "trigger.kind": trigger}
-        cfg = fj.load_preset("paper-v1", over)
-        a = fj.simulate(cfg)
-        b = fj.simulate(cfg.with_overrides({"network.enabled": True}))
-        assert np.array_equal(a.x, b.x) and np.array_equal(a.u_c, b.u_c), (ctrl, trigger)
-        c = fj.simulate(cfg.with_overrides({"network.loss": 0.5, "network.delay": 0.002}))
-        m = c.metrics
-        assert m["packets_sent"] == m["updates"] > 0 and m["packets_lost"] > 0, (ctrl, trigger)
-        assert m["packets_sent"] == m["packets_delivered"] + m["packets_lost"] + m["packets_late"] \
-            + m["packets_pending"]
+    over = {"sim.t_end": 0.05, "sim.sample_period": 1e-3, "sim.controller_integration": "sampled",
+            "controller.kind": ctrl, "trigger.kind": trigger}
+    cfg = fj.load_preset("paper-v1", over)
+    a = fj.simulate(cfg)
+    b = fj.simulate(cfg.with_overrides({"network.enabled": True}))
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.u_c, b.u_c)
+    c = fj.simulate(cfg.with_overrides({"network.loss": 0.5, "network.delay": 0.002}))
+    m = c.metrics
+    assert m["packets_sent"] == m["updates"] > 0 and m["packets_lost"] > 0
+    assert m["packets_sent"] == m["packets_delivered"] + m["packets_lost"] + m["packets_late"] \
+        + m["packets_pending"]
+    assert not np.array_equal(c.u_c, a.u_c)  # losses and delay change what the actuator holds
 
 
 def test_sensor_channel_delays_the_measurement():

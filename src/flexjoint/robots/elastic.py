@@ -296,22 +296,26 @@ def _kind_of(rigid):
     raise TypingError(f"unknown rigid-body record type {rigid}; known kinds: {tuple(RIGID_RECORDS)}")
 
 
-def _inline_closed_form(expr, caller_info, callee_info):
-    """Inline the rigid forward dynamics for the small closed-form kind only.
-
-    Inlining saves the call overhead, which dominates the two-link arm's
-    cost; for chains the recursive algorithms dominate and inlining them
-    into the RK4 step makes the step slower (measured), so they stay calls.
-    """
-    ty = caller_info.typemap[expr.args[0].name]
-    return getattr(ty, "instance_class", None) is TwoLinkRecord
-
-
-@overload(_rigid_forward, inline=_inline_closed_form)
-def _ol_rigid_forward(rigid, q, v, tau, qdd):
+# The rigid forward dynamics: two overloads, one per kind, each returning ``None`` for the other
+# (numba then tries the next). The closed-form two-link kind is inlined: the call overhead
+# dominates its cost. The chain kind stays a call: inlining the recursive algorithms into the RK4
+# step makes the step slower (measured). One overload with a cost-model callable deciding per call
+# site did the same at run time, but numba then types the whole chain body again at every call
+# site of every caller: compiling the UR5's RK4 step took 358 s against 47 s as two overloads
+# (load 4, fresh cache); the step is the same code, a call to the chain's forward dynamics
+# (13.2 us per UR5 RK4 step measured after the change).
+@overload(_rigid_forward, inline="always")
+def _ol_rigid_forward_closed_form(rigid, q, v, tau, qdd):
     if _kind_of(rigid) == "two-link":
         return lambda rigid, q, v, tau, qdd: _twolink.forward_dynamics(rigid, q, v, tau, qdd)
-    return lambda rigid, q, v, tau, qdd: _chain.forward_dynamics(rigid, q, v, tau, qdd)
+    return None
+
+
+@overload(_rigid_forward)
+def _ol_rigid_forward_chain(rigid, q, v, tau, qdd):
+    if _kind_of(rigid) == "chain":
+        return lambda rigid, q, v, tau, qdd: _chain.forward_dynamics(rigid, q, v, tau, qdd)
+    return None
 
 
 @overload(_rigid_gravity)
