@@ -11,7 +11,7 @@ from flexjoint.errors import ConfigError
 from flexjoint.presets import list_presets, preset_dict
 
 ROBOT_PRESETS = ("two-link-etabtc", "two-link-etabtc-periodic", "two-link-pd-gravity",
-                 "two-link-pd-gravity-p2p", "two-link-model", "ur5-model")
+                 "two-link-pd-gravity-p2p", "two-link-model", "two-link-model-event", "ur5-model")
 
 
 def _cfg(preset: str, **over) -> fj.Config:
@@ -44,6 +44,46 @@ def test_computed_torque_exact_model_tracks_to_the_hold_error(tmp_path):
     _, u_ref = res.config.plant.inverse_dynamics(yd0)
     np.testing.assert_allclose(res.u_hat[0], u_ref, rtol=1e-9, atol=1e-9)
     assert res.x.shape[1] == 4 * n
+
+
+def test_computed_torque_with_trigger_54_per_actuator_sends_far_fewer_updates():
+    """The paper's (54) per actuator on the exact-model law: bounded, close to the periodic run."""
+    periodic = fj.simulate(_cfg("two-link-model", **{"sim.t_end": 1.0}))
+    event = fj.simulate(_cfg("two-link-model-event", **{"sim.t_end": 1.0}))
+    assert periodic.ok and event.ok
+    per_actuator = [event.metrics[f"updates_j{j}"] for j in (1, 2)]
+    assert sum(per_actuator) == event.metrics["updates"]
+    # every actuator decides alone: its updates are its own events, far fewer than the samples
+    assert all(0 < u < 0.1 * len(event.t) for u in per_actuator)  # measured 23 / 18 of 1001
+    assert np.count_nonzero(event.cause) == event.metrics["updates"]
+    assert np.max(np.abs(event.z1)) < 0.01  # measured 2.7e-3 rad (periodic: 1.1e-5)
+    assert np.max(np.abs(event.z1)) > 10 * np.max(np.abs(periodic.z1))  # the held command costs accuracy
+
+
+def test_compare_and_montecarlo_fit_one_joint_kinds_to_the_arm():
+    """compare: one-joint laws per joint, single-actuator rules per actuator; Monte Carlo: per-joint draws."""
+    from flexjoint.compare import build_specs, scenario_for
+    from flexjoint.jobs.montecarlo import default_dists, draw_overrides, parse_dist
+
+    base = _cfg("two-link-model-event")
+    same = scenario_for(base, "computed-torque-flat", "mixed")
+    assert same.controller == base.controller and same.trigger == base.trigger  # the base's tuning kept
+    other = scenario_for(base, "etabtc", "relative")
+    assert other.controller.NAME == "decentralised" and len(other.controller.joints) == 2
+    assert other.trigger.NAME == "per-actuator"
+    assert [r.NAME for r in other.trigger.actuators] == ["relative", "relative"]
+    specs = build_specs(base, [("computed-torque-flat", "mixed")], sweep_points=3)
+    assert [s.role for s in specs] == ["run", "sweep", "sweep"]  # no one-joint frontier
+    a = [r.a for r in specs[1].config.trigger.actuators]
+    assert a[0] == a[1] == pytest.approx(0.25 * base.trigger.actuators[0].a)
+    data = apply_overrides(preset_dict("two-link-model-event"), {})
+    dists = default_dists(0.1)[:3] + [parse_dist("plant.fv=rel:0.5", data)]
+    draw = draw_overrides(base, dists, seed=7)
+    for key, nominal in (("plant.K", base.plant.K), ("plant.fv", base.plant.fv)):
+        ratios = np.array(draw[key]) / np.array(nominal)
+        assert len(ratios) == 2 and ratios[0] != ratios[1]  # each joint drawn alone
+        assert np.all(np.abs(ratios - 1.0) <= (0.1 if key == "plant.K" else 0.5))
+    assert draw == draw_overrides(base, dists, seed=7)
 
 
 def test_computed_torque_with_mismatch_is_worse_but_bounded():

@@ -60,11 +60,13 @@ from tqdm.auto import tqdm
 from . import sim
 from .config import Config, dumps_config
 from .controllers import CONTROLLERS
+from .controllers.decentralised import Decentralised
 from .errors import ConfigError
 from .frontier import DEFAULT_DELTAS, frontier_configs, frontier_points, frontier_updates_at
 from .io import atomic_dir, write_json_atomic, write_text_atomic
 from .jobs.executor import LocalExecutor, auto_batch_size, chunks, default_workers
 from .triggers import TRIGGERS
+from .triggers.actuators import PerActuator, VectorTrigger
 
 __all__ = [
     "DEFAULT_PRESET",
@@ -154,17 +156,74 @@ def scenario_for(base: Config, controller: str, trigger: str, *, equal_terms: bo
     have them.
     """
     ctrl_cls, trig_cls = CONTROLLERS[controller], TRIGGERS[trigger]
+    if base.n_joints > 1:
+        return _scenario_for_joints(base, ctrl_cls, trig_cls, equal_terms)
     ctrl = base.controller if type(base.controller) is ctrl_cls else ctrl_cls()
+    return replace(base, controller=ctrl, trigger=_rule_for(base.trigger, trig_cls, equal_terms))
+
+
+def _rule_for(base_rule: Any, trig_cls: type, equal_terms: bool) -> Any:
+    """``base_rule`` if it is of ``trig_cls``, else ``trig_cls``'s defaults (with the equal terms)."""
+    if type(base_rule) is trig_cls:
+        return base_rule
+    trig = trig_cls()
+    if equal_terms:
+        shared = _trigger_fields(type(base_rule)) & _trigger_fields(trig_cls)
+        terms = {k: getattr(base_rule, k) for k in EQUAL_TERMS if k in shared}
+        if terms:
+            trig = replace(trig, **terms)
+    return trig
+
+
+def _scenario_for_joints(base: Config, ctrl_cls: type, trig_cls: type, equal_terms: bool) -> Config:
+    """:func:`scenario_for` on a plant of several joints.
+
+    A one-joint law runs per joint (``decentralised``; the base's joint laws when they are of
+    that kind), and a single-actuator rule per actuator (``per-actuator``; the base's rules
+    when they are of that kind, else the rule's defaults with the base's first rule's equal
+    terms). Vector laws and composites are taken as named, as on one joint.
+    """
+    joints = getattr(base.controller, "joints", None)
+    if type(base.controller) is ctrl_cls:
+        ctrl = base.controller
+    elif ctrl_cls is not Decentralised and not CONTROLLERS.has(ctrl_cls, "eval_vec"):  # a one-joint law
+        ctrl = base.controller if joints and all(type(c) is ctrl_cls for c in joints) \
+            else Decentralised(joints=(ctrl_cls(),))
+    else:
+        ctrl = ctrl_cls()
     if type(base.trigger) is trig_cls:
         trig = base.trigger
+    elif getattr(trig_cls, "ACTUATORS", 1) == 1:
+        rules = _base_rules(base.trigger)
+        if all(type(r) is trig_cls for r in rules):
+            trig = PerActuator(actuators=rules)
+        else:
+            trig = PerActuator(actuators=(_rule_for(rules[0], trig_cls, equal_terms),))
     else:
         trig = trig_cls()
-        if equal_terms:
-            shared = _trigger_fields(type(base.trigger)) & _trigger_fields(trig_cls)
-            terms = {k: getattr(base.trigger, k) for k in EQUAL_TERMS if k in shared}
-            if terms:
-                trig = replace(trig, **terms)
     return replace(base, controller=ctrl, trigger=trig)
+
+
+def _base_rules(trig: Any) -> tuple[Any, ...]:
+    """The single-actuator rules of a trigger for several actuators."""
+    if isinstance(trig, PerActuator):
+        return tuple(trig.actuators)
+    if isinstance(trig, VectorTrigger):
+        return (trig.rule,)
+    return (trig,)
+
+
+def _threshold_rules(trig: Any) -> tuple[Any, ...]:
+    """The rules whose threshold a sweep varies: the rule itself, or a per-actuator trigger's rules."""
+    return tuple(trig.actuators) if isinstance(trig, PerActuator) else (trig,)
+
+
+def _with_threshold(trig: Any, fname: str, factor: float) -> Any:
+    """``trig`` with its rules' threshold ``fname`` times ``factor`` (every actuator's alike)."""
+    if isinstance(trig, PerActuator):
+        return replace(trig, actuators=tuple(replace(r, **{fname: getattr(r, fname) * factor})
+                                             for r in trig.actuators))
+    return replace(trig, **{fname: getattr(trig, fname) * factor})
 
 
 @dataclass(frozen=True)
@@ -217,13 +276,15 @@ def build_specs(
         specs.append(CompareRun(run_name(c, t), scenario_for(base, c, t, equal_terms=equal_terms)))
     for spec in list(specs):
         trig = spec.config.trigger
-        fname = sweep_field(trig.NAME)
+        rule = _threshold_rules(trig)[0]
+        fname = sweep_field(rule.NAME)
         if fname is None:
             continue
-        for v in _sweep_values(float(getattr(trig, fname)), sweep_points):
-            cfg = replace(spec.config, trigger=replace(trig, **{fname: v}))
+        current = float(getattr(rule, fname))
+        for v in _sweep_values(current, sweep_points):  # per actuator: every rule's by v / current
+            cfg = replace(spec.config, trigger=_with_threshold(trig, fname, v / current))
             specs.append(CompareRun(f"{spec.name}@{fname}={v:.4g}", cfg, "sweep", spec.name, fname, v))
-    if frontier:
+    if frontier and base.n_joints == 1:  # the frontier's feedforward is a one-joint law
         for d, cfg in zip(frontier_deltas, frontier_configs(base, frontier_deltas), strict=True):
             specs.append(CompareRun(f"feedforward+send_on_delta@delta={d:.4g}", cfg, "frontier",
                                     "frontier", "delta", float(d)))
@@ -593,6 +654,13 @@ def _md_table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
+def _limits_text(u_max: Any) -> str:
+    """``u_max`` as text: one number, or one per actuator (``(30, 15)``)."""
+    if isinstance(u_max, list | tuple):
+        return "(" + ", ".join(f"{v:g}" for v in u_max) + ")"
+    return f"{u_max:g}"
+
+
 def compare_markdown(res: CompareResult, command: str = "") -> str:
     """The text of ``COMPARE.md``."""
     b = res.base
@@ -601,13 +669,18 @@ def compare_markdown(res: CompareResult, command: str = "") -> str:
         f"# Comparison on scenario `{b.name}`",
         "",
         f"Plant backend `{b.backend}`, saturation `{b.saturation.kind}` "
-        f"(u_max = {b.saturation.u_max:g} N m), "
+        f"(u_max = {_limits_text(b.saturation.u_max)} N m), "
         f"h = {sim.h:g} s, T_s = {sim.sample_period:g} s, t_end = {sim.t_end:g} s, "
         f"x0_mode = `{sim.x0_mode}`, x0 = {list(sim.x0)}.",
         "",
     ]
     if command:
         lines += ["Produced by:", "", "```", command, "```", ""]
+    if b.n_joints > 1:
+        lines += [f"{b.n_joints} joints: one-joint laws run per joint (`decentralised`), single-actuator "
+                  "rules per actuator (`per-actuator`, every actuator's threshold swept alike); "
+                  "rms_z1 and updates are over all joints. No reference frontier and no overlay "
+                  "figures (both are one-joint); per-joint figures: `flexjoint simulate --out`.", ""]
     lines += [terms_text(res), "", "## Runs",
         "",
         "`frontier updates`: the updates the reference frontier (exact feedforward sent by "
@@ -806,7 +879,9 @@ def write_compare(res: CompareResult, out: str | Path, command: str = "") -> Pat
         write_text_atomic(tmp / "config.toml", dumps_config(res.base))
         write_text_atomic(tmp / "COMPARE.md", compare_markdown(res, command))
         save_figure(pareto_figure(res), tmp, "pareto")
-        for stem, idx in overlay_groups(res).items():
+        # the overlays are one-joint panels (several joints: per-joint figures of simulate --out)
+        groups = overlay_groups(res) if res.base.n_joints == 1 else {}
+        for stem, idx in groups.items():
             runs = [res.results[i] for i in idx]
             save_figure(overview(runs, labels=[res.runs[i]["name"] for i in idx]), tmp, stem)
     return Path(out)

@@ -35,6 +35,7 @@ from ..errors import ConfigError
 from ..io import atomic_dir
 from ..scenario import load_scenario
 from ..triggers import TRIGGERS
+from .design import config_leaves
 from .executor import default_workers, execute, make_executor
 from .montecarlo import default_dists, montecarlo_job, parse_dist
 from .store import ResultStore
@@ -331,7 +332,8 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     data = config_to_dict(cfg)
     given = [parse_dist(t, data) for t in args.dist]
     keys = {d.key for d in given}
-    dists = [d for d in default_dists(args.spread) if d.key not in keys] + given
+    present = config_leaves(data)  # the default keys the plant has (a robot has no plant.M)
+    dists = [d for d in default_dists(args.spread) if d.key not in keys and d.key in present] + given
     job = montecarlo_job(cfg, source, args.n, args.seed, dists, x0)
     code, report = _run_job(args, job)
     if report.complete:

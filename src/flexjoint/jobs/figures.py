@@ -175,6 +175,11 @@ def montecarlo_figures(df, base: dict[str, Any], folder: str | Path) -> list[Pat
         overrides = json.loads(row["overrides"])
         cfg = config_from_dict(apply_overrides(base, overrides))
         res = simulate(cfg)
+        if cfg.n_joints > 1:  # several joints: the per-joint figures of the worst run
+            from ..plots_multijoint import multijoint_figures
+
+            out += multijoint_figures(res, folder / "montecarlo_worst")
+            return out
         u_max = float(cfg.saturation.u_max)
         saturating = cfg.saturation.kind != "none"
         fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)

@@ -61,7 +61,7 @@ DIST_KINDS = ("rel", "uniform", "normal")
 
 @dataclass(frozen=True)
 class Distribution:
-    """Distribution of one scalar config value.
+    """Distribution of one scalar config value (``rel`` also of a list: each entry drawn alone).
 
     Parameters
     ----------
@@ -109,7 +109,10 @@ def parse_dist(text: str, base: dict[str, Any]) -> Distribution:
     where = f"--dist {key}"
     leaves = config_leaves(base)
     cur = leaves.get(key)
-    if key in leaves and (isinstance(cur, bool) or not isinstance(cur, int | float)):
+    kind = spec.split(":")[0]
+    per_joint = (kind == "rel" and isinstance(cur, list) and bool(cur)
+                 and all(isinstance(v, int | float) and not isinstance(v, bool) for v in cur))
+    if key in leaves and not per_joint and (isinstance(cur, bool) or not isinstance(cur, int | float)):
         raise ConfigError(where, f"is not a number (value {cur!r})")
     if key in leaves and isinstance(cur, int):
         raise ConfigError(where, f"is an integer setting (value {cur!r}); draw real-valued keys only, "
@@ -170,7 +173,11 @@ def draw_overrides(
     leaves = config_leaves(config_to_dict(base))
     out: dict[str, Any] = {}
     for d in dists:
-        out[d.key] = d.draw(_key_stream(seed, d.key), float(leaves.get(d.key, 0.0)))
+        nominal = leaves.get(d.key, 0.0)
+        if isinstance(nominal, list | tuple):  # one value per joint: each drawn from its own stream
+            out[d.key] = [d.draw(_key_stream(seed, f"{d.key}[{i}]"), float(v)) for i, v in enumerate(nominal)]
+        else:
+            out[d.key] = d.draw(_key_stream(seed, d.key), float(nominal))
     if x0_spread is not None and any(s > 0 for s in x0_spread):
         try:
             nominal = initial_state(base.with_overrides(out))
