@@ -29,6 +29,12 @@ Which pairs (:func:`select_pairs`):
 * only ``--triggers``: ETABTC with each of them;
 * both: every combination.
 
+On a plant of several joints a one-joint law runs per joint
+(``decentralised``) and a single-actuator rule per actuator
+(``per-actuator``), the base's own when they are of the named kind; a sweep
+scales every actuator's threshold alike; the reference frontier and the
+overlay figures (one-joint) are left out.
+
 For each run with a threshold rule, the threshold is swept over
 ``sweep_points`` values from 1/4 to 4 times its value (a curve on the
 Pareto figure), and the reference frontier (:mod:`flexjoint.frontier`) is
