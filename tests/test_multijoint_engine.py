@@ -126,23 +126,13 @@ SINGLE_RULES = sorted(n for n in TRIGGERS if getattr(TRIGGERS[n], "ACTUATORS", 1
                       and TRIGGERS[n].__module__.startswith("flexjoint.triggers."))
 
 
-#: two rules per run, one per actuator: every rule is covered, and each composite compiles the
-#: engine once (~20 s), so pairing halves the compilations against one rule per run
-RULE_PAIRS = list(zip(SINGLE_RULES[0::2], SINGLE_RULES[1::2], strict=True))
-
-
-def _rule(rule: str) -> dict:
-    return {"trigger.kind": rule, "trigger.compare": "applied"} if rule != "periodic" else \
-        {"trigger.kind": rule, "trigger.every": 3}
-
-
-@pytest.mark.parametrize("rules", RULE_PAIRS, ids=["-".join(p) for p in RULE_PAIRS])
-def test_every_rule_per_actuator_reproduces_single_link_runs(rules):
+@pytest.mark.parametrize("rule", SINGLE_RULES)
+def test_every_rule_per_actuator_reproduces_single_link_runs(rule):
     """Each rule kind per actuator (own state, own decision, own saturation limit in its input)."""
-    assert sorted(r for p in RULE_PAIRS for r in p) == SINGLE_RULES
-    a = _single({**_rule(rules[0]), "saturation.u_max": 1.5}, t_end=0.2)
-    b = _single({**_rule(rules[1]), "plant.K": 3.0, "saturation.u_max": 0.8, "reference.offset": 0.1},
-                t_end=0.2)
+    over = {"trigger.kind": rule, "trigger.compare": "applied"} if rule != "periodic" else \
+        {"trigger.kind": rule, "trigger.every": 3}
+    a = _single({**over, "saturation.u_max": 1.5}, t_end=0.2)
+    b = _single({**over, "plant.K": 3.0, "saturation.u_max": 0.8, "reference.offset": 0.1}, t_end=0.2)
     ra, rb = fj.simulate(a), fj.simulate(b)
     m = _multi([a, b], saturation={"kind": "hard", "u_max": [1.5, 0.8]})
     res = fj.simulate(m)

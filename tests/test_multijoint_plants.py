@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
 from flexjoint.errors import ConfigError
-from flexjoint.registry import PLANTS
+from flexjoint.registry import PLANTS, plant_rhs
 from flexjoint.robots import models
 from flexjoint.robots.elastic import rhs as robot_rhs
+from flexjoint.robots.elastic import rk4_step
 from flexjoint.robots.plants import TwoLinkPlant, URDFPlant
 from flexjoint.sim.engine import rk4_plant_step
 
@@ -21,6 +23,12 @@ def _rk4(plant, x0, u, h, steps):
     for _ in range(steps):
         rk4_plant_step(r, x, np.asarray(u, dtype=float), h, *k)
     return x
+
+
+@njit
+def _dispatched_rhs(p, x, u, dx):
+    """The right-hand side the engine compiles for the record ``p`` (registry dispatch)."""
+    plant_rhs(p, x, u, dx)
 
 
 def test_kinds_are_registered():
@@ -38,11 +46,15 @@ def test_rhs_is_the_robot_layer(plant, robot):
     dx = np.zeros(4 * n)
     robot_rhs(robot.record(), x, u, dx)
     np.testing.assert_array_equal(plant.rhs_of(x, u), dx)
-    # one RK4 step through the registry's plant_rhs (what the engine compiles)
+    # what the engine compiles: the registry's plant_rhs on the kind's own record type
+    dy = np.zeros(4 * n)
+    _dispatched_rhs(plant.record(), x, u, dy)
+    np.testing.assert_array_equal(dy, dx)
+    if n > 2:
+        return  # the UR5 closed loop (its RK4 step included) runs in test_multijoint_control
+    # one RK4 step through the engine's rk4_plant_step against the robot layer's own
     h = 1e-3
     y = np.zeros(4 * n)
-    from flexjoint.robots.elastic import rk4_step
-
     rk4_step(robot.record(), x, u, h, y)
     np.testing.assert_allclose(_rk4(plant, x, u, h, 1), y, rtol=0, atol=1e-15)
 
