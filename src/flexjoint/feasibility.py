@@ -33,6 +33,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba import njit
 
+from ._numba_cache import entry_point
 from .config import Config
 from .errors import ConfigError
 from .plant import PlantParams, inverse_dynamics
@@ -126,6 +127,11 @@ def _id_loop(pp, rp, ts, u, qd, qmd):
         u[k] = uu
         qd[k] = q1
         qmd[k] = qm1
+
+
+# called from Python: its compiled callees are the twins the engine uses too (the reference's
+# evaluation is compiled once for both; flexjoint._numba_cache.entry_point)
+_id_loop = entry_point(_id_loop)
 
 
 def inverse_dynamics_along(cfg: Config, n: int | None = None) -> tuple[np.ndarray, ...]:

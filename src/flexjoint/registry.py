@@ -52,6 +52,7 @@ from numba.core import types as nbtypes
 from numba.core.errors import TypingError
 from numba.extending import overload
 
+from ._numba_cache import compiled_only
 from .errors import ConfigError, check_choice
 from .records import owner_of
 
@@ -120,7 +121,10 @@ class Registry(Mapping):
             raise ValueError(f"{self.section} kind {name!r}: needs compiled functions "
                              f"{self.functions} and one of each of {self.one_of} (+ optional "
                              f"{tuple(self.optional)}); missing {missing}, unknown {unknown}")
-        full = {**self.optional, **impls}
+        # the dispatch below is called from compiled code only: the kinds' twins without
+        # Python wrappers (flexjoint._numba_cache.compiled_only; the registered functions
+        # themselves stay callable from Python)
+        full = {k: None if f is None else compiled_only(f) for k, f in {**self.optional, **impls}.items()}
         self._kinds[name] = cls
         self._impls[cls] = full
         cls.KIND = list(self._kinds).index(name)

@@ -35,7 +35,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numba import njit
-from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
 from ..errors import ConfigError, check_finite, check_nonnegative, check_positive
 from ..plant import PlantParams, inverse_dynamics
@@ -62,6 +61,10 @@ def lqr_gains(
     design_period : float
         0: continuous-time LQR; > 0: discrete LQR of the ZOH model at this period, s.
     """
+    # heavy import (scipy.linalg, 0.3-0.4 s: the whole of `import flexjoint` otherwise needs no
+    # scipy; only the design of an LQR gain does), see flexjoint.cliargs
+    from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
+
     A, Bu = plant.linearize(0.0)
     Q = np.diag(np.asarray(q_weights, dtype=float))
     R = np.array([[float(r_weight)]])

@@ -21,6 +21,7 @@ from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
+from .._numba_cache import entry_point
 from .engine import controller_sample
 
 __all__ = ["Bound", "bind", "bound_step", "STEP_OK", "STEP_BAD_INPUT", "STEP_BAD_OUTPUT"]
@@ -100,3 +101,9 @@ def bound_step(b, x, k, advance):
     for i in range(st.shape[0]):
         bak[i] = st[i]
     return STEP_OK, -1, u_hat, b.hold[0], cause
+
+
+# called from Python (flexjoint.stepper): entry points whose compiled callees are the twins the
+# engine uses too (flexjoint._numba_cache.entry_point)
+bind = entry_point(bind)
+bound_step = entry_point(bound_step)

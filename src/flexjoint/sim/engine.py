@@ -51,6 +51,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .._numba_cache import entry_point
 from ..config import JOINT
 from ..network.channel import channel_command, channel_sensor
 from ..reference import N_DERIV
@@ -130,7 +131,7 @@ def rk4_plant_step(plant, x, u, h, k1, k2, k3, k4, tmp) -> None:
         x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def advance_controller(ctrl, ref, t, T, xm, xc, mem, ws) -> None:
     """Advance the controller states ``xc`` over ``[t, t + T]`` by one RK4 step, ``xm`` held.
 
@@ -369,3 +370,14 @@ def controller_derivative(ctrl, ref, t, xm, xc, mem, ws) -> None:
     """``xc'`` into ``ws.dxc`` at ``t`` for measurement ``xm`` (no memory update; joint integration)."""
     ref_eval_vec(ref, t, ws.yd)
     ctrl_eval_vec(ctrl, t, xm, ws.yd, xc, mem, xc.shape[0] < 0, ws.dxc, ws.wdiag, ws.wu)  # runtime False
+
+
+# The functions called from Python (the simulator, the step API) are entry points: copies
+# whose compiled callees are twins without the wrappers for calls from Python, which numba
+# would otherwise compile, optimise and link with every signature of every callee
+# (flexjoint._numba_cache.compiled_only, entry_point; docs/performance.md, "First call").
+run_kernel = entry_point(run_kernel)
+controller_init = entry_point(controller_init)
+controller_output = entry_point(controller_output)
+controller_derivative = entry_point(controller_derivative)
+new_workspace = entry_point(new_workspace)

@@ -33,9 +33,11 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, NamedTuple
 
+import numpy as np
 from numba import njit
 from numba.extending import overload
 
+from .._numba_cache import compiled_only
 from ..errors import check_choice
 from ..records import make_record
 from ..registry import TRIGGERS
@@ -139,8 +141,11 @@ def _trig_check_vec(p, ts, first, k, t, T_s, xm, yd, u_hat, hold, sat, cause):
 
         return impl_vec
     fn = TRIGGERS.impl(p, "check")
+    inp = compiled_only(actuator_input)  # called from compiled code only: no Python wrappers
 
     def impl(p, ts, first, k, t, T_s, xm, yd, u_hat, hold, sat, cause):
-        cause[0] = fn(p, ts, actuator_input(first, k, t, T_s, xm, yd, u_hat, hold, sat, 0))
+        # actuator np.intp(0): a runtime 0, not the literal (numba would compile the limit and
+        # saturation helpers a second time, for the literal index)
+        cause[0] = fn(p, ts, inp(first, k, t, T_s, xm, yd, u_hat, hold, sat, np.intp(0)))
 
     return impl
