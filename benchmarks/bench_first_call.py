@@ -163,7 +163,8 @@ def run_py(code: str, env: dict | None = None, args: tuple[str, ...] = ()) -> tu
     """Run ``python -c code args`` in a fresh process: (stdout, wall s, CPU s of the child)."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", code, *args], env=env, capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-c", code, *args], env=env if env is not None else env_with(),
+                         capture_output=True, text=True)
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if out.returncode != 0:
@@ -172,9 +173,16 @@ def run_py(code: str, env: dict | None = None, args: tuple[str, ...] = ()) -> tu
     return out.stdout, wall, cpu
 
 
-def env_with(cache: str) -> dict:
+#: ``--src``: the flexjoint sources the children import (default: the installed package / PYTHONPATH)
+SRC: list[str] = []
+
+
+def env_with(cache: str | None = None) -> dict:
     env = dict(os.environ)
-    env["NUMBA_CACHE_DIR"] = cache
+    if cache is not None:
+        env["NUMBA_CACHE_DIR"] = cache
+    if SRC:
+        env["PYTHONPATH"] = os.pathsep.join([SRC[0], *filter(None, [env.get("PYTHONPATH")])])
     return env
 
 
@@ -208,8 +216,13 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="repetitions of the cached and import runs")
     ap.add_argument("--cold", type=int, default=1, help="repetitions of the empty-cache run")
     ap.add_argument("--events", action="store_true", help="list the functions numba compiled (cold)")
+    ap.add_argument("--src", help="import flexjoint from this src folder (e.g. an exported older tree)")
     args = ap.parse_args()
+    if args.src:
+        SRC.append(os.path.abspath(args.src))
 
+    probe = run_py("import flexjoint; print(flexjoint.__file__)")[0].strip()
+    print(f"flexjoint from {probe}")
     print(f"python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPUs; "
           f"load average {load()} at the start (wall times inflate when the load exceeds the CPUs; "
           "CPU seconds of the child are given too)")

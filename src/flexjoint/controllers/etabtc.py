@@ -338,7 +338,9 @@ def _etabtc(p, loop, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
     # Step 2
     z2 = x[1] - chi2  # (14)
     lo, hi, width = p.rbf_lo, p.rbf_hi, p.rbf_width  # centre box and breadth of (11)
-    A1 = _psi_norm(x, c2, 2, p.rbf2_layout, lo, hi, width) + 1.0  # ||Psi(x1, x2)|| + 1, (11)
+    # the dimensions as np.intp, not literals: numba compiles a callee once per literal argument
+    # (here _psi_norm and both RBF norms twice), the same arithmetic either way
+    A1 = _psi_norm(x, c2, np.intp(2), p.rbf2_layout, lo, hi, width) + 1.0  # ||Psi(x1, x2)|| + 1, (11)
     if loop == LOOP_LAGGED:  # lagged theta_2
         b1 = A1 + abs(chi2d - z2 * z2 - mem[0])
     elif loop == LOOP_OMIT:  # theta_2 omitted
@@ -376,7 +378,7 @@ def _etabtc(p, loop, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
 
     # Step 4
     z4 = x[3] - chi4  # (14)
-    b3 = _psi_norm(x, c4, 4, p.rbf4_layout, lo, hi, width) + abs(chi4d + z3) + 1.0  # (50) beta_3
+    b3 = _psi_norm(x, c4, np.intp(4), p.rbf4_layout, lo, hi, width) + abs(chi4d + z3) + 1.0  # (50) beta_3
     aw = p.antiwindup
     z4u = z4 - xc[6] if aw == AW_AUXILIARY else z4  # anti-windup "auxiliary": z4 - xi in (52), (53)
     u_hat = -k4 * z4u - r3 * s3 * z4u * b3 * b3  # (52) control law

@@ -131,6 +131,9 @@ def rk4_plant_step(plant, x, u, h, k1, k2, k3, k4, tmp) -> None:
         x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
 
+# inlined into controller_sample, its one compiled caller: one compiled copy of the law's four
+# stage calls fewer (the first compilation about 10 % shorter, the sampled engine faster; measured
+# with benchmarks/bench_first_call.py, docs/performance.md "First call")
 @njit(cache=True, inline="always", error_model="numpy")
 def advance_controller(ctrl, ref, t, T, xm, xc, mem, ws) -> None:
     """Advance the controller states ``xc`` over ``[t, t + T]`` by one RK4 step, ``xm`` held.
@@ -204,7 +207,8 @@ def controller_sample(ctrl, trig, ref, sat, T_s, k, t, xm, xc, mem, ts, hold, ad
     return u_hat[0], cause[0], updated
 
 
-@njit(cache=True, error_model="numpy")
+# inlined into run_kernel (the final row) for the same reason; the step API calls its entry point
+@njit(cache=True, inline="always", error_model="numpy")
 def controller_output(ctrl, ref, t, xm, xc, mem, ws) -> float:
     """The control law's output at ``t`` into ``ws.u_hat`` (returns ``u_hat[0]``); no trigger, no hold.
 
