@@ -202,6 +202,33 @@ def simulate_cmd(preset: str, cache: str, out: str) -> dict:
     return d
 
 
+#: The library's first call (no CLI): import, compilation with an empty cache, a 0.01 s run.
+FIRST_SIM = """
+import flexjoint as fj
+fj.simulate(fj.load_preset({preset!r}, {{"sim.t_end": 0.01}}))
+"""
+
+
+def alternate(preset: str, other: str, rounds: int) -> None:
+    """``--vs``: the library's first call, empty cache, alternating this tree and ``other``."""
+    trees = {"this": SRC[0] if SRC else None, "other": os.path.abspath(other)}
+    rows: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
+    print(f"first call with an empty cache, fj.simulate({preset}, t_end = 0.01 s), alternating "
+          f"(this = {trees['this'] or 'PYTHONPATH'}, other = {trees['other']}):")
+    for r in range(rounds):
+        for name, src in trees.items():
+            SRC[:] = [src] if src else []
+            with tempfile.TemporaryDirectory() as tmp:
+                _, wall, cpu = run_py(FIRST_SIM.format(preset=preset), env_with(tmp))
+            rows[name].append((cpu, wall))
+            print(f"  round {r + 1} {name:<5} {cpu:7.2f} s CPU {wall:7.2f} s wall (load {load()})",
+                  flush=True)
+    c_this, w_this = (min(v) for v in zip(*rows["this"], strict=True))
+    c_other, w_other = (min(v) for v in zip(*rows["other"], strict=True))
+    print(f"  best: this {c_this:.2f} s CPU / {w_this:.2f} s wall, other {c_other:.2f} s CPU / "
+          f"{w_other:.2f} s wall; this/other {c_this / c_other:.3f} CPU, {w_this / w_other:.3f} wall")
+
+
 def plain_cmd(preset: str, cache: str, out: str) -> dict:
     """``python -m flexjoint simulate ...`` as a user runs it (no driver): wall and CPU of the process."""
     code = "import sys; from flexjoint.cli import main; sys.exit(main())"
@@ -217,9 +244,15 @@ def main() -> None:
     ap.add_argument("--cold", type=int, default=1, help="repetitions of the empty-cache run")
     ap.add_argument("--events", action="store_true", help="list the functions numba compiled (cold)")
     ap.add_argument("--src", help="import flexjoint from this src folder (e.g. an exported older tree)")
+    ap.add_argument("--vs", metavar="OTHER_SRC",
+                    help="only compare the empty-cache first call with another tree's src, alternating")
+    ap.add_argument("--rounds", type=int, default=2, help="rounds of --vs")
     args = ap.parse_args()
     if args.src:
         SRC.append(os.path.abspath(args.src))
+    if args.vs:
+        alternate(args.preset, args.vs, args.rounds)
+        return
 
     probe = run_py("import flexjoint; print(flexjoint.__file__)")[0].strip()
     print(f"flexjoint from {probe}")

@@ -60,7 +60,10 @@ def configure() -> None:
         sys.modules["numba"].config.CACHE_DIR = str(folder)
 
 
-#: Typical first compilation of one combination of kinds on 2 idle cores, s (docs/performance.md).
+#: Typical first compilation of one combination of kinds, s: paper-tuned-v1 (ETABTC, mixed
+#: trigger, hard saturation) took 21.9-22.3 s of CPU time for import, compilation and a 0.01 s run
+#: on the 2-core machine (docs/performance.md, "First call"; the CPU time is about what an idle
+#: core takes); the PD and feed-forward kinds compile in less.
 COMPILE_ESTIMATE_S = 20
 _notice = {"shown": False}
 
