@@ -51,6 +51,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .._numba_cache import entry_point
 from ..config import JOINT
 from ..network.channel import channel_command, channel_sensor
 from ..reference import N_DERIV
@@ -130,7 +131,10 @@ def rk4_plant_step(plant, x, u, h, k1, k2, k3, k4, tmp) -> None:
         x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
 
-@njit(cache=True, error_model="numpy")
+# inlined into controller_sample, its one compiled caller: one compiled copy of the law's four
+# stage calls fewer (the first compilation about 10 % shorter, the sampled engine faster; measured
+# with benchmarks/bench_first_call.py, docs/performance.md "First call")
+@njit(cache=True, inline="always", error_model="numpy")
 def advance_controller(ctrl, ref, t, T, xm, xc, mem, ws) -> None:
     """Advance the controller states ``xc`` over ``[t, t + T]`` by one RK4 step, ``xm`` held.
 
@@ -203,7 +207,8 @@ def controller_sample(ctrl, trig, ref, sat, T_s, k, t, xm, xc, mem, ts, hold, ad
     return u_hat[0], cause[0], updated
 
 
-@njit(cache=True, error_model="numpy")
+# inlined into run_kernel (the final row) for the same reason; the step API calls its entry point
+@njit(cache=True, inline="always", error_model="numpy")
 def controller_output(ctrl, ref, t, xm, xc, mem, ws) -> float:
     """The control law's output at ``t`` into ``ws.u_hat`` (returns ``u_hat[0]``); no trigger, no hold.
 
@@ -369,3 +374,14 @@ def controller_derivative(ctrl, ref, t, xm, xc, mem, ws) -> None:
     """``xc'`` into ``ws.dxc`` at ``t`` for measurement ``xm`` (no memory update; joint integration)."""
     ref_eval_vec(ref, t, ws.yd)
     ctrl_eval_vec(ctrl, t, xm, ws.yd, xc, mem, xc.shape[0] < 0, ws.dxc, ws.wdiag, ws.wu)  # runtime False
+
+
+# The functions called from Python (the simulator, the step API) are entry points: copies
+# whose compiled callees are twins without the wrappers for calls from Python, which numba
+# would otherwise compile, optimise and link with every signature of every callee
+# (flexjoint._numba_cache.compiled_only, entry_point; docs/performance.md, "First call").
+run_kernel = entry_point(run_kernel)
+controller_init = entry_point(controller_init)
+controller_output = entry_point(controller_output)
+controller_derivative = entry_point(controller_derivative)
+new_workspace = entry_point(new_workspace)
