@@ -90,7 +90,8 @@ def scenarios(draw):
     return d
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# 40 examples: about three per kind set (each set that runs compiles once; suite time)
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=scenarios())
 def test_a_config_that_validates_runs(data):
     try:
