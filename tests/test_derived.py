@@ -59,10 +59,10 @@ def _set(d: dict, path: tuple, value: float) -> None:
 
 #: The kinds are drawn as combinations from a fixed list in which every registered kind appears:
 #: each combination a run reaches compiles the engine once (~20 s on 2 cores), so drawing
-#: controller, trigger and reference independently (hundreds of combinations) made this test the
-#: suite's longest; the extreme values, where the derived quantities break, are still drawn freely.
-#: Single-joint controllers are paired with single-actuator triggers as tests/test_network.py pairs
-#: them (the same combinations, compiled once for both); composites and vector laws with defaults.
+#: controller, trigger and reference independently (hundreds of combinations) made this one of the
+#: suite's longest tests (388 s); the extreme values, where the derived quantities break, are still
+#: drawn freely. Single-joint controllers are paired with single-actuator triggers in the same pairs
+#: as tests/test_network.py; composites and vector laws run with their defaults.
 _SINGLE_C = sorted(k for k, c in CONTROLLERS.items() if CONTROLLERS.has(c, "eval"))
 _SINGLE_T = sorted(k for k, c in TRIGGERS.items()
                    if TRIGGERS.has(c, "check") and getattr(c, "ACTUATORS", 1) == 1)
