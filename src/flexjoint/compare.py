@@ -838,9 +838,15 @@ def _rules_panel(ax: Any, res: CompareResult, groups: dict[str, list[dict[str, A
         lows = [1e3 * p["rms_z1_tail"] for pts in groups.values() for p in pts
                 if p["status"] == "ok" and p.get("rms_z1_tail", 0) > 0]
         lo = min([*lows, 1e3 * ref["rms_z1_tail"]])
-        ax.set_ylim(lo - 0.1 * (bound - lo) - 1e-6, bound + 2.0 * (bound - lo) + 1e-6)
-        if any(v > bound + 2.0 * (bound - lo) for v in lows):
+        top = bound + 2.0 * (bound - lo)
+        if lows and all(v > top for v in lows):
+            # every sweep point far above the reference (e.g. an exact-model law updated every
+            # sample): a zoom on the reference would be empty, so the panel shows the sweeps
+            top = 1.1 * max(lows)
+            title += "; reference far below"
+        elif any(v > top for v in lows):
             title += "; higher points cut"
+        ax.set_ylim(lo - (top - lo) / 30.0 - 1e-6, top + 1e-6)  # usually (bound - lo) / 10
     ax.set(xlabel="actuator updates over the second half",
            ylabel="rms $z_1$ over the second half (mrad)", title=title)
     if drawn:  # below the axes: inside, it would cover the points
