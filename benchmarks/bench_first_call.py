@@ -81,7 +81,7 @@ T = {}
 t_start = time.perf_counter()
 from numba.core import caching, codegen, cpu, event
 
-def acc(key, owner, name):
+def acc(key, owner, name):  # wrap owner.name, adding its time to T[key]
     fn = getattr(owner, name)
     def wrapped(*a, **k):
         t0 = time.perf_counter()
@@ -124,20 +124,10 @@ import flexjoint.sim as fsim
 from flexjoint.sim.result import SimResult
 T["import_cli"] = time.perf_counter() - t0
 
-def timed(key, owner, name):
-    fn = getattr(owner, name)
-    def wrapped(*a, **k):
-        t0 = time.perf_counter()
-        try:
-            return fn(*a, **k)
-        finally:
-            T[key] = T.get(key, 0.0) + time.perf_counter() - t0
-    setattr(owner, name, wrapped)
-
-timed("scenario", cli, "scenario_from_args")
-timed("feasibility", feas, "warning_line")
-timed("simulate", fsim, "simulate")
-timed("save", SimResult, "save")
+acc("scenario", cli, "scenario_from_args")
+acc("feasibility", feas, "warning_line")
+acc("simulate", fsim, "simulate")
+acc("save", SimResult, "save")
 t0 = time.perf_counter()
 rc = cli.main(sys.argv[1:])
 T["main"] = time.perf_counter() - t0
