@@ -136,10 +136,20 @@ def __getattr__(name: str) -> Any:
     its cached signatures; unpickling it must not fail because one of them
     belongs to a component of another program. The placeholder never matches
     a real record, so nothing is loaded for it.
+
+    The placeholder is kept in this module's namespace (until
+    :func:`record_class` replaces it by the real class of that name): numba
+    writes the index back with cloudpickle, which pickles a class by name only
+    if the module returns that very class for its name, and otherwise by value.
+    A placeholder pickled by value would stay in the index for good, and the
+    signature it stood for would never be found again by any process: every
+    process would compile that kernel anew (measured: 75 cached signatures of
+    ``run_kernel`` after the test suite, 47 of them distinct).
     """
     if "Record_" in name and not name.startswith("__"):
         rc = NamedTuple(name, [("placeholder", Any)])  # noqa: UP014 (a name known only at run time)
         rc.__module__ = __name__
         rc.__qualname__ = name
+        setattr(_THIS, name, rc)
         return rc
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
