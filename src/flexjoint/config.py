@@ -290,8 +290,6 @@ class Config:
                 "a channel needs sim.controller_integration = 'sampled' (a controller across a "
                 "network sees only the sampled measurements)",
             )
-        if self.network.active and self.backend != "analytic":
-            raise ConfigError("network", "the channel runs with plant.backend = 'analytic' only")
         self._check_recording()
 
     @property

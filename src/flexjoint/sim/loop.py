@@ -17,6 +17,15 @@ the law's output without an update. A back-end is a :class:`PlantBackend`:
   with the plant (``joint`` mode) reads ``rt.xc`` and writes back with ``rt.set_states``.
 
 Every back-end gets the same sample clock ``t_k = k m h`` and ``T_s = m h``.
+
+With a ``[network]`` section on (one actuator, ``Config`` checks) the measurement
+and the command go through the controller-actuator channel as in the engine: the
+same compiled :func:`~flexjoint.network.channel.channel_sensor` (before the sample)
+and :func:`~flexjoint.network.channel.channel_command` (after it: what the actuator
+applies) at the same points of the sample, on a state from
+:func:`~flexjoint.network.channel.channel_setup`, so the channel draws, drops and
+delays the same packets whatever the back-end, and the metrics get the channel's
+(:func:`~flexjoint.network.channel.channel_results`).
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import MeasurementError
+from ..network.channel import channel_command, channel_results, channel_sensor, channel_setup
 from ..stepper import ControllerRuntime
 from .result import SimResult
 from .simulate import Recording, build_result, noise_matrix, set_update_counts
@@ -66,6 +76,10 @@ def hybrid_loop(cfg: Config, backend: PlantBackend, rt: ControllerRuntime, x_fir
     ny = nx + rec.xc.shape[1]
     every = sim.record_every
     diverged, r, t_stop, sig, updates = False, 0, n * m * h, -1, 0
+    channel = cfg.network.active  # one actuator (Config checks), as in the engine
+    if channel:
+        net, chan = channel_setup(cfg.network, sim.seed, n, sim.T_s, sat.limit(0), nx)
+        sensor = cfg.network.sensor_active
     t0 = time.perf_counter()
     try:
         rt.reset(x_first)
@@ -78,6 +92,8 @@ def hybrid_loop(cfg: Config, backend: PlantBackend, rt: ControllerRuntime, x_fir
         t = k * m * h
         x = backend.state()
         xm = x + (noise[k] if noisy else noise[0])
+        if channel and sensor:  # sensor -> controller: the newest measurement that has arrived
+            channel_sensor(net, chan, k, t, xm)
         keep = k % every == 0 or k == n
         if keep:
             rec.x[r] = x
@@ -98,6 +114,8 @@ def hybrid_loop(cfg: Config, backend: PlantBackend, rt: ControllerRuntime, x_fir
         if np.any(cause_v != 0):
             updates += 1
             rec.updates[:] += cause_v != 0
+        if channel:  # trigger -> actuator: the command the actuator applies over the sample
+            u_c = channel_command(net, chan, k, t, int(cause), float(u_c))
         u_c_v = np.atleast_1d(u_c)
         u_v = np.array([sat(float(u_c_v[i]), i) for i in range(nu)])
         if keep:
@@ -118,5 +136,7 @@ def hybrid_loop(cfg: Config, backend: PlantBackend, rt: ControllerRuntime, x_fir
     res = build_result(cfg, diverged, r, t_stop, sig, rec, run_name=run_name, wall=wall)
     if every > 1:
         set_update_counts(cfg, res.metrics, updates, rec.updates)
+    if channel:
+        res.metrics.update(channel_results(cfg.network, chan, sim.T_s))
     return res
 
