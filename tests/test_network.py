@@ -585,3 +585,75 @@ def test_hil_realtime_with_mujoco_runs_and_counts_packets(tmp_path):
     assert h["command_packets_received"] + h["command_packets_after_end"] == h["controller"]["packets_sent"] \
         == h["controller"]["wire"]["sent_packets"]["command"] > 0
     assert fj.load_result(out).metrics["rms_z1"] == m["runs"][0]["rms_z1"]
+
+
+#: a lossy, delayed, jittered channel with a timeout and a sensor channel (pd-v1, every third sample:
+#: late packets and decays), and the issue's channel on the tuned preset; both kind sets are those
+#: NET_CASES already compile (engine with the channel, step API)
+MUJOCO_NET_CASES = [
+    ("pd-v1", {"sim.t_end": 0.5, "trigger.every": 3, "network.loss": 0.3, "network.delay": 0.0025,
+               "network.jitter": 0.004, "network.timeout": 0.003, "network.policy": "decay",
+               "network.decay_tau": 0.004, "network.sensor_delay": 0.0015, "network.sensor_loss": 0.2,
+               "sim.controller_integration": "sampled"}, 1e-9),
+    ("paper-tuned-v1", {"sim.t_end": 1.0, "network.loss": 0.2, "network.delay": 0.005}, 1e-4),
+]
+
+
+@pytest.mark.parametrize("name, over, tol", MUJOCO_NET_CASES)
+def test_mujoco_channel_drops_the_same_packets_as_the_engine(name, over, tol, tmp_path):
+    """simulate with plant.backend = mujoco (the Python hybrid loop) runs the engine's channel."""
+    pytest.importorskip("mujoco")
+    cfg = fj.load_preset(name, over)
+    ref = fj.simulate(cfg)  # the compiled engine, analytic plant
+    # the MuJoCo run through the CLI, as a user runs it
+    out = tmp_path / "mj"
+    args = ["simulate", "--preset", name, "--set", "plant.backend=mujoco", "--out", str(out), "--no-figures"]
+    for key, value in over.items():
+        args += ["--set", f"{key}={value}"]
+    assert cli_main(args) == 0
+    res = fj.load_result(out)
+    assert res.info.get("backend") == "mujoco" and res.status == ref.status == "ok"
+    for key in ("packets_sent", "packets_delivered", "packets_lost", "packets_late", "packets_pending",
+                "bytes_sent", "max_command_age_s", "timeout_s_total", "sensor_packets_lost",
+                "sensor_packets_late"):
+        assert (key in res.metrics) == (key in ref.metrics), key
+        if key in ref.metrics:
+            assert res.metrics[key] == ref.metrics[key], key
+    # the same update instants (the trigger's transmissions) and the same arrival instants
+    # (the samples at which the actuator's command changes: a packet applied, or its timeout decay)
+    assert np.array_equal(res.cause, ref.cause)
+    assert np.array_equal(np.flatnonzero(np.diff(res.u_c)), np.flatnonzero(np.diff(ref.u_c)))
+    # the trajectories agree as the ideal-wire MuJoCo-vs-engine tests require (tests/test_mujoco.py for
+    # pd-v1; the tuned preset's 1e-4 rad of test_hil_lockstep_with_mujoco_equals_simulate_with_mujoco)
+    d = np.abs(res.x - ref.x).max()
+    assert 0 < d < tol
+    assert np.abs(res.u - ref.u).max() < tol and np.abs(res.u_hat - ref.u_hat).max() < tol
+    # the cases exercise what they are about
+    m = ref.metrics
+    assert m["packets_lost"] > 0 and m["packets_sent"] == m["updates"]
+    if "network.jitter" in over:
+        assert m["packets_late"] > 0 and m["timeout_s_total"] > 0 and m["sensor_packets_lost"] > 0
+    # and the channel matters: the MuJoCo run without it is another one, by far more than d
+    ideal = fj.simulate(cfg.replace(backend="mujoco", network=Network()))
+    assert "packets_sent" not in ideal.metrics
+    assert np.abs(ideal.x - res.x).max() > 1e3 * d
+
+
+def test_hil_lockstep_with_mujoco_drops_the_same_packets_as_simulate_with_mujoco():
+    pytest.importorskip("mujoco")
+    over = {"sim.t_end": 1.0, "plant.backend": "mujoco", "network.loss": 0.2, "network.delay": 0.005,
+            "network.jitter": 0.004, "network.sensor_delay": 0.001, "network.sensor_loss": 0.1}
+    cfg = fj.load_preset("paper-tuned-v1", over)
+    ref = fj.simulate(cfg)  # the hybrid loop on the MuJoCo back-end, the engine's channel
+    hr = run_hil(cfg, "lockstep", idle=20.0)  # loss and delay injected at the UDP sender
+    res = hr.result
+    assert hr.hil["status"] == "ok" and res.status == "ok" and hr.hil["plant_backend"] == "mujoco"
+    for name in ("x", "u_c", "u", "cause", "u_hat", "xc"):  # the same back-end: bit for bit
+        assert np.array_equal(getattr(res, name), getattr(ref, name)), name
+    for key in ("packets_sent", "packets_delivered", "packets_lost", "packets_late", "packets_pending",
+                "bytes_sent", "max_command_age_s", "timeout_s_total", "sensor_packets_lost",
+                "sensor_packets_late"):
+        assert res.metrics[key] == ref.metrics[key], key
+    assert ref.metrics["packets_lost"] > 0 and ref.metrics["sensor_packets_lost"] > 0
+    assert hr.hil["command_packets_received"] == ref.metrics["packets_sent"] - ref.metrics["packets_lost"] \
+        - ref.metrics["packets_pending"]

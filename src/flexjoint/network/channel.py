@@ -2,8 +2,10 @@
 
 Event-triggered control saves transmissions; this module says what happens
 to each transmission. One model serves the in-engine loop
-(the engine's one hybrid loop, :func:`flexjoint.sim.engine.run_kernel`) and the UDP loop (``flexjoint hil``),
-so both drop and delay the same packets:
+(the engine's one hybrid loop, :func:`flexjoint.sim.engine.run_kernel`), the Python hybrid loop of
+the other plant back-ends (MuJoCo, :func:`flexjoint.sim.loop.hybrid_loop`, which calls the same
+compiled :func:`channel_sensor` and :func:`channel_command`) and the UDP loop (``flexjoint hil``),
+so all three drop and delay the same packets:
 
 * **Draws keyed by sequence number.** Transmission ``s`` (the ``s``-th
   command the trigger sends, ``s = 0`` the initial one) is lost when
