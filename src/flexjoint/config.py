@@ -33,9 +33,11 @@ from __future__ import annotations
 import copy
 import functools
 import math
+import re
 import tomllib
 import types
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar
@@ -462,7 +464,13 @@ def _kinded_list(value: Any, key: str, registry: Any) -> tuple:
         if not isinstance(table, dict):
             raise ConfigError(f"{key}[{i}]", f"must be a table (got {table!r})")
         cls = registry.lookup(table.get("kind", _DEFAULT_KINDS[registry.section]), f"{key}[{i}].kind")
-        out.append(_build(cls, table, f"{key}[{i}]", skip=("kind",)))
+        try:
+            out.append(_build(cls, table, f"{key}[{i}]", skip=("kind",)))
+        except ConfigError as err:  # the entry's own checks name its section ("controller.k1")
+            own = registry.section + "."
+            if err.field.startswith(own) and not err.field.startswith(key):
+                raise ConfigError(f"{key}[{i}].{err.field[len(own):]}", err.message) from None
+            raise
     return tuple(out)
 
 
@@ -576,6 +584,196 @@ def _parse_value(text: str) -> Any:
         return text
 
 
+# ---------------------------------------------------------------------------
+# overrides (--set)
+# ---------------------------------------------------------------------------
+#: ``*`` in an override key: every entry of a list (``controller.joints[*].k1``).
+ALL_ENTRIES = "*"
+_KEY_PART = re.compile(r"([^\[\]]+)((?:\[[^\[\]]*\])*)")
+_KEY_FORM = ("an override key is dotted names like plant.K; an entry of a list is plant.K[0] or plant.K.0 "
+             "(counted from 0), every entry plant.K[*]")
+#: Sections whose table is one class, and sections whose ``kind`` picks the class.
+_PLAIN_SECTIONS: dict[str, type] = {"saturation": Saturation, "sim": SimOptions, "noise": Noise,
+                                    "network": Network}
+_KINDED_SECTIONS = {"plant": PLANTS, "controller": CONTROLLERS, "trigger": TRIGGERS, "reference": REFERENCES}
+
+
+def _parse_key(key: str) -> list[str | int]:
+    """``"controller.joints[1].k1"`` or ``"controller.joints.1.k1"`` -> ``["controller", "joints", 1, "k1"]``.
+
+    An index counts from 0; ``*`` (:data:`ALL_ENTRIES`) stays a string.
+    """
+    path: list[str | int] = []
+    for part in key.split("."):
+        m = _KEY_PART.fullmatch(part.strip())
+        if m is None:
+            raise ConfigError(key, _KEY_FORM)
+        name, brackets = m.groups()
+        inner = re.findall(r"\[([^\[\]]*)\]", brackets)
+        tokens = [(name.strip(), False)] + [(t.strip(), True) for t in inner]
+        for tok, bracketed in tokens:
+            if re.fullmatch(r"[0-9]+", tok):
+                path.append(int(tok))
+            elif tok == ALL_ENTRIES:
+                path.append(ALL_ENTRIES)
+            elif bracketed or not tok:
+                raise ConfigError(key, _KEY_FORM)
+            else:
+                path.append(tok)
+    if not isinstance(path[0], str) or path[0] == ALL_ENTRIES:
+        raise ConfigError(key, _KEY_FORM)
+    return path
+
+
+def _path_text(path: Sequence[str | int]) -> str:
+    """``path`` as errors name a field: dotted, list entries in brackets (``controller.joints[1].k1``)."""
+    out = ""
+    for p in path:
+        out += f"[{p}]" if _is_index(p) else (f".{p}" if out else str(p))
+    return out
+
+
+def _is_index(p: str | int) -> bool:
+    return isinstance(p, int) or p == ALL_ENTRIES
+
+
+def _what(v: Any) -> str:
+    if isinstance(v, dict):
+        return "a table"
+    if isinstance(v, str):
+        return f"a string ({v!r})"
+    if v is None:
+        return "not set"
+    return f"{v!r}"
+
+
+def _table_class(path: Sequence[str | int], node: dict, parent: type | None) -> type | None:
+    """The component class the table ``node`` at ``path`` builds (``None``: not known, nothing to fill in)."""
+    try:
+        if len(path) == 1:
+            reg = _KINDED_SECTIONS.get(path[0])  # type: ignore[call-overload]
+            if reg is not None:
+                return reg.lookup(node.get("kind", _DEFAULT_KINDS[path[0]]))
+            return _PLAIN_SECTIONS.get(path[0])  # type: ignore[call-overload]
+        if parent is None or not is_dataclass(parent):
+            return None
+        hints = _fields_of(parent)[0]
+        if isinstance(path[-1], int):  # an entry of the list field path[-2]
+            reg = getattr(parent, "SUB_KINDS", {}).get(path[-2])
+            if reg is not None:
+                return reg.lookup(node.get("kind", _DEFAULT_KINDS[reg.section]))
+            args = typing.get_args(hints.get(path[-2]))  # tuple[PlantParams, ...]
+            return args[0] if args and is_dataclass(args[0]) else None
+        tp = hints.get(path[-1])
+        return _is_optional_dc(tp) or (tp if is_dataclass(tp) else None)
+    except ConfigError:  # a bad kind: config_from_dict names it
+        return None
+
+
+def _plant_joints(root: dict) -> int:
+    """Joints of the plant in ``root`` (how many one broadcast table stands for)."""
+    sec = _section(root, "plant")
+    sec.pop("backend", None)
+    cls = PLANTS.lookup(sec.get("kind", PlantParams.NAME))
+    return int(_build(cls, sec, "plant", skip=("kind",)).n_joints)
+
+
+def _entries(root: dict, node: dict, cls: type | None, path: Sequence[str | int], index: str | int) -> list:
+    """``node[path[-1]]`` as a list that has entry ``index``, stored back into ``node``.
+
+    A list in the table is used as it is; a single table in a list field of
+    kinded tables (``[controller.joints]``) is a list of one; any other value
+    is replaced by the one the component built from ``node`` holds (``plant.K
+    = 100``, or no ``K``, on a two-link plant: both joints' values). A list of
+    one kinded table, which the config uses for every joint, is written out
+    for every joint when one entry is named (``*`` keeps the one table).
+    """
+    name, where = path[-1], _path_text(path)
+    value = node.get(name)  # type: ignore[call-overload]
+    kinded = name in getattr(cls, "SUB_KINDS", {})
+    if isinstance(value, dict) and kinded:
+        value = [value]
+    if not isinstance(value, list):
+        built = None
+        if cls is not None:
+            names = _fields_of(cls)[1]
+            if name not in names:
+                raise ConfigError(where, f"unknown key; allowed: {', '.join(names)}")
+            comp = _build(cls, {k: v for k, v in node.items() if k in names}, _path_text(path[:-1]))
+            built = _dc_to_dict(comp).get(name)  # type: ignore[call-overload]
+        if not isinstance(built, list):
+            raise ConfigError(where, f"is {_what(value if value is not None else built)}, not a list; an "
+                              f"index ({where}[0] or {where}.0, counted from 0) selects an entry of a list")
+        value = built
+    n = len(value)
+    broadcast = kinded and n == 1 and typing.get_origin(_fields_of(cls)[0].get(name)) is tuple
+    if broadcast and isinstance(index, int):
+        n = _plant_joints(root)
+        if index < n:
+            value = [copy.deepcopy(value[0]) for _ in range(n)]
+    if isinstance(index, int) and index >= len(value):
+        one = f" (one table, used for all {n} joints)" if broadcast else ""
+        have = n if broadcast else len(value)
+        raise ConfigError(f"{where}[{index}]", f"no such entry: {where} has {have} "
+                          f"entries{one}, indices 0 to {n - 1} (counted from 0: joint 1 is {where}[0])")
+    node[name] = value  # type: ignore[index]
+    return value
+
+
+def _assign(root: dict, node: Any, cls: type | None, path: list[str | int], i: int, value: Any,
+            entry_kind: str | None) -> None:
+    """Set ``path[i:]`` below ``node`` to ``value``.
+
+    ``node`` is a table of class ``cls`` (``None``: unknown), or a list whose
+    owner table has class ``cls``. ``entry_kind`` is the default kind of
+    ``node`` when it is an entry of a list of kinded tables (a change of its
+    ``kind`` drops the old kind's keys, as for a section), else ``None``.
+    """
+    part, last = path[i], i == len(path) - 1
+    if isinstance(node, list):  # part is an index that _entries checked, or *
+        reg = getattr(cls, "SUB_KINDS", {}).get(path[i - 1])
+        for j in range(len(node)) if part == ALL_ENTRIES else [part]:
+            if last:
+                node[j] = copy.deepcopy(value)
+                continue
+            entry, sub = node[j], [*path[:i], j]
+            if not isinstance(entry, dict):
+                raise ConfigError(_path_text(path), f"{_path_text(sub)} is {_what(entry)}, not a table")
+            _assign(root, entry, _table_class(sub, entry, cls), path, i + 1, value,
+                    _DEFAULT_KINDS[reg.section] if reg is not None else None)
+        return
+    if _is_index(part):
+        raise ConfigError(_path_text(path[:i]), "is a table, not a list; an index "
+                          f"({_path_text(path[: i + 1])}) selects an entry of a list")
+    if last:
+        if part == "kind" and (i == 1 or entry_kind is not None):
+            current = node.get("kind", _DEFAULT_KINDS.get(path[0]) if i == 1 else entry_kind)
+            if current != value:
+                plant = i == 1 and path[0] == "plant" and "backend" in node
+                keep = {"backend": node["backend"]} if plant else {}
+                node.clear()
+                node.update(keep)
+        node[part] = value
+        return
+    here = path[: i + 1]
+    if _is_index(path[i + 1]):
+        if i == 0:
+            raise ConfigError(part, f"is a section (a table), not a list; {_path_text(path[:2])} selects an "
+                              "entry of a list")
+        _assign(root, _entries(root, node, cls, here, path[i + 1]), cls, path, i + 1, value, None)
+        return
+    child = node.get(part)
+    if child is None:
+        child = node[part] = {}
+    if isinstance(child, list):
+        w = _path_text(here)
+        raise ConfigError(w, f"is a list of {len(child)} entries; name one ({w}[0].{path[i + 1]} or "
+                          f"{w}.0.{path[i + 1]}, counted from 0) or all ({w}[*].{path[i + 1]})")
+    if not isinstance(child, dict):
+        raise ConfigError(_path_text(path), f"{_path_text(here)} is {_what(child)}, not a table")
+    _assign(root, child, _table_class(here, child, cls), path, i + 1, value, None)
+
+
 def apply_overrides(data: dict, overrides: dict[str, Any] | list[str]) -> dict:
     """Return a copy of ``data`` with dotted-key overrides applied.
 
@@ -583,6 +781,16 @@ def apply_overrides(data: dict, overrides: dict[str, Any] | list[str]) -> dict:
     ``"plant.K=2.2"`` strings (values parsed as TOML literals, else strings).
     A changed ``controller.kind`` / ``trigger.kind`` / ``reference.kind`` /
     ``plant.kind`` drops the old kind's other keys (``plant.backend`` stays).
+
+    An entry of a list is named by its index, counted from 0, in brackets or
+    as a dotted part: ``controller.joints[1].k1`` = ``controller.joints.1.k1``
+    (joint 2's table of ``[[controller.joints]]``), ``plant.K[0]`` (joint 1's
+    stiffness); ``*`` names every entry (``trigger.actuators[*].eps_s``). The
+    list is the one the scenario has, or the one its component fills in: a
+    per-joint value given as one number (``plant.K = 100``) or left out, and
+    one table that stands for every joint (``[[trigger.actuators]]`` once),
+    are written out per joint first. A changed ``kind`` of a list entry drops
+    that entry's other keys.
     """
     out = copy.deepcopy(data)
     items: list[tuple[str, Any]] = []
@@ -595,25 +803,7 @@ def apply_overrides(data: dict, overrides: dict[str, Any] | list[str]) -> dict:
             key, _, text = item.partition("=")
             items.append((key.strip(), _parse_value(text.strip())))
     for key, value in items:
-        parts = key.split(".")
-        if not all(parts):
-            raise ConfigError(key, "an override key must be dotted names like plant.K")
-        node = out
-        for p in parts[:-1]:
-            nxt = node.get(p)
-            if nxt is None:
-                nxt = node[p] = {}
-            if not isinstance(nxt, dict):
-                raise ConfigError(key, f"{p} is not a table")
-            node = nxt
-        last = parts[-1]
-        if last == "kind" and len(parts) == 2:
-            current = node.get("kind", _DEFAULT_KINDS.get(parts[0]))
-            if current != value:
-                keep = {"backend": node["backend"]} if parts[0] == "plant" and "backend" in node else {}
-                node.clear()
-                node.update(keep)
-        node[last] = value
+        _assign(out, out, None, _parse_key(key), 0, value, None)
     return out
 
 

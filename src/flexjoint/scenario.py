@@ -59,7 +59,10 @@ def load_scenario(source: str | None = None, preset: str | None = None,
         Preset id; exactly one of ``source`` and ``preset`` is given.
     overrides : sequence of str
         ``"dotted.key=value"`` strings (values are TOML literals, else
-        strings), applied before validation.
+        strings), applied before validation; a list entry is named by its
+        index counted from 0 (``controller.joints.1.k1`` or
+        ``controller.joints[1].k1``), every entry by ``*``
+        (:func:`flexjoint.config.apply_overrides`).
 
     Raises
     ------
