@@ -167,7 +167,8 @@ def add_cli(subparsers: Any) -> None:
         "--x0-spread",
         default=None,
         metavar="S[,S,S,S]",
-        help="uniform initial-state offsets in [-s, s] per state (one value: all)",
+        help="uniform initial-state offsets in [-s, s] per state (one value: all; on n joints 4 values "
+        "are q, q_dot, theta, theta_dot of every joint, or give 4 n)",
     )
     p.set_defaults(handler=_cmd_montecarlo)
 
@@ -248,8 +249,9 @@ def _vector(text: str | None, flag: str) -> list[float] | None:
     if text is None:
         return None
     parts = [s.strip() for s in str(text).split(",")]
-    if len(parts) not in (1, 4):
-        raise ConfigError(flag, f"needs 1 or 4 comma-separated values (got {text!r})")
+    if len(parts) != 1 and len(parts) % 4:  # 4 n on n joints: the scenario checks n
+        raise ConfigError(flag, f"needs 1 or 4 comma-separated values (4 n, one per state, on n joints; "
+                          f"got {text!r})")
     try:
         vals = [float(s) for s in parts]
     except ValueError:

@@ -20,6 +20,13 @@ Initial-condition spread (``--x0-spread``): the run starts at its nominal
 initial state (``sim.x0``, or the flat-output state on ``y_d(0)`` of the
 drawn plant when ``sim.x0_mode = "reference"``) plus a uniform offset in
 ``[-s_j, s_j]`` per state, written as ``sim.x0`` with ``sim.x0_mode = "given"``.
+With ``n`` joints four half-widths are those of ``q, q', theta, theta'`` of
+every joint (or give ``4 n``, one per state).
+
+Result columns: one per drawn key (``plant.K``); a key with one value per
+joint (``plant.K`` of a robot) has one column per joint, ``plant.K[0]``,
+``plant.K[1]``, ... (counted from 0, the ``--set`` names of the entries);
+the initial-state spread has ``sim.x0[0]`` ... ``sim.x0[4 n - 1]``.
 """
 
 from __future__ import annotations
@@ -167,8 +174,9 @@ def draw_overrides(
         Drawn values.
     seed : int
         The run's seed.
-    x0_spread : sequence of 4 float, optional
-        Half-widths of the uniform initial-state offsets (rad, rad/s).
+    x0_spread : sequence of float, optional
+        Half-widths of the uniform initial-state offsets (rad, rad/s): 4 (of
+        ``q, q', theta, theta'``, for every joint) or one per state.
     """
     leaves = config_leaves(config_to_dict(base))
     out: dict[str, Any] = {}
@@ -179,14 +187,40 @@ def draw_overrides(
         else:
             out[d.key] = d.draw(_key_stream(seed, d.key), float(nominal))
     if x0_spread is not None and any(s > 0 for s in x0_spread):
+        spread = _state_spread(base, x0_spread)
         try:
             nominal = initial_state(base.with_overrides(out))
         except ConfigError:  # the drawn config is invalid: the run will be an error row
             nominal = np.asarray(base.sim.x0, dtype=float)
-        u = _key_stream(seed, "sim.x0").random(4)
-        out["sim.x0"] = [float(nominal[j] + x0_spread[j] * (2.0 * u[j] - 1.0)) for j in range(4)]
+        u = _key_stream(seed, "sim.x0").random(spread.size)  # one link: the first 4 of the same stream
+        out["sim.x0"] = [float(nominal[j] + spread[j] * (2.0 * u[j] - 1.0)) for j in range(spread.size)]
         if base.sim.x0_mode != "given":
             out["sim.x0_mode"] = "given"
+    return out
+
+
+def _state_spread(base: Config, x0_spread: Sequence[float]) -> np.ndarray:
+    """Half-width per plant state: 4 values are ``q, q', theta, theta'`` of every joint (state order)."""
+    s = np.asarray(x0_spread, dtype=float)
+    nx, n = base.plant.n_state, base.n_joints
+    if s.size == nx:
+        return s
+    if s.size == 4:
+        return np.repeat(s, n)  # [q_1..q_n, q'_1..q'_n, theta_1.., theta'_1..]
+    allowed = "1 or 4" if nx == 4 else f"1, 4 (q, q', theta, theta' of every joint) or {nx} (one per state)"
+    raise ConfigError("--x0-spread", f"needs {allowed} values (got {s.size})")
+
+
+def _columns(base: Config, dists: Sequence[Distribution]) -> list[Column]:
+    """One column per drawn key, one per joint for a key with a list of values (``plant.K[0]``, ...)."""
+    leaves = config_leaves(config_to_dict(base))
+    out = []
+    for d in dists:
+        nominal = leaves.get(d.key)
+        if isinstance(nominal, list | tuple):  # drawn per joint by draw_overrides
+            out += [Column(f"{d.key}[{i}]", d.key, i, "float64") for i in range(len(nominal))]
+        else:
+            out.append(Column(d.key, d.key, None, "float64"))
     return out
 
 
@@ -205,13 +239,15 @@ def montecarlo_job(
     keys = [d.key for d in dists]
     if len(set(keys)) != len(keys):
         raise ConfigError("--dist", f"a key has two distributions ({', '.join(keys)})")
+    if x0_spread is not None:
+        _state_spread(base, x0_spread)  # a wrong length is bad input, not n error rows
     specs = []
     for i in range(n):
         s = run_seed(seed, i)
         specs.append(RunSpec(i, s, {"sim.seed": s, **draw_overrides(base, dists, s, x0_spread)}))
-    columns = [Column(d.key, d.key, None, "float64") for d in dists]
+    columns = _columns(base, dists)
     if x0_spread is not None and any(v > 0 for v in x0_spread):
-        columns += [Column(f"sim.x0[{j}]", "sim.x0", j, "float64") for j in range(4)]
+        columns += [Column(f"sim.x0[{j}]", "sim.x0", j, "float64") for j in range(base.plant.n_state)]
     info = {
         "seed": seed,
         "distributions": [d.describe() for d in dists],
