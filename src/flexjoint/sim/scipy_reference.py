@@ -7,12 +7,26 @@ Two things live here:
     hold and trigger semantics, but the continuous part integrated by an
     adaptive high-order scipy method between controller samples, and the
     plant equations written again in plain numpy (:func:`plant_rhs_np`,
-    not the compiled :func:`flexjoint.plant.single_link_rhs`). The loop and
+    not the compiled :func:`flexjoint.plant.single_link_rhs`; for several
+    joints :func:`plant_model_np`, below). The loop and
     the sample logic (control law, trigger, hold) are the library's
     (:func:`flexjoint.sim.loop.hybrid_loop` and the step API): in
     ``"sampled"`` mode the runtime advances the controller states, in
     ``"joint"`` mode scipy integrates them together with the plant. It returns a
     :class:`~flexjoint.sim.result.SimResult` built like the engine's.
+
+:func:`plant_model_np`
+    The numpy right-hand side of each plant kind, for ``n`` joints too
+    (Spong's reduced model, :mod:`flexjoint.robots.elastic`, state
+    ``[q, q', theta, theta']`` of ``4 n`` entries): ``single-link`` and
+    ``independent-links`` by (1)-(2) per link; ``two-link`` with ``M(q)``,
+    ``C(q, q') q'`` and ``g(q)`` typed again from the arm's physical
+    parameters (textbook closed form, not the compiled lumped constants);
+    ``urdf`` with the elastic joints, friction and the solve for ``q''`` in
+    numpy, but ``M(q)`` and ``C q' + g`` from the compiled CRBA/RNEA
+    (:func:`flexjoint.robots.elastic.rigid_terms`, checked against Pinocchio
+    in ``tests/test_robots.py``): no numpy RNEA is written here. Another
+    plant kind is refused (``plant.kind``), never approximated.
 
 :func:`user_pd_loop`
     The PD-plus-gravity loop of preset ``pd-v1`` written from scratch as a
@@ -23,6 +37,8 @@ Two things live here:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -31,13 +47,16 @@ from ..config import Config
 from ..controllers import PDGravity
 from ..errors import ConfigError
 from ..plant import PlantParams
+from ..plants.independent import IndependentLinks
 from ..reference import SumOfSines
+from ..robots.elastic import rigid_terms
+from ..robots.plants import RobotPlant, TwoLinkPlant, URDFPlant
 from ..stepper import ControllerRuntime
 from ..triggers import Periodic
 from .loop import hybrid_loop
 from .simulate import initial_state, noise_matrix
 
-__all__ = ["plant_rhs_np", "simulate_reference", "user_pd_loop"]
+__all__ = ["plant_rhs_np", "plant_model_np", "simulate_reference", "user_pd_loop"]
 
 
 def _friction_np(plant: PlantParams, v: float) -> float:
@@ -82,12 +101,117 @@ def plant_rhs_np(plant: PlantParams, x: np.ndarray, u: float) -> np.ndarray:
     return np.array([qd, qdd, qmd, qmdd])
 
 
+def _two_link_rigid_np(p: TwoLinkPlant) -> Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """``(M(q), C(q, q') q' + g(q))`` of the two-link arm from its physical parameters, plain numpy.
+
+    Centres of mass at ``lc1 (cos q1, sin q1)`` and ``l1 (cos q1, sin q1) + lc2
+    (cos(q1 + q2), sin(q1 + q2))``, gravity along ``-y``; ``M`` from the link
+    velocities, ``C q'`` by the Christoffel symbols of ``M``, ``g = dV/dq``.
+    """
+    m1, m2, l1, lc1, lc2, i1, i2, g0 = p.m1, p.m2, p.l1, p.lc1, p.lc2, p.i1, p.i2, p.g
+
+    def terms(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        m22 = m2 * lc2**2 + i2
+        m12 = m22 + m2 * l1 * lc2 * c2
+        m11 = m1 * lc1**2 + i1 + m2 * (l1**2 + 2.0 * l1 * lc2 * c2) + m22
+        d = -m2 * l1 * lc2 * s2  # dM11/dq2 / 2 = dM12/dq2
+        coriolis = np.array([d * (2.0 * v[0] * v[1] + v[1] ** 2), -d * v[0] ** 2])
+        c12 = math.cos(q[0] + q[1])
+        gravity = np.array([(m1 * lc1 + m2 * l1) * g0 * math.cos(q[0]) + m2 * lc2 * g0 * c12,
+                            m2 * lc2 * g0 * c12])
+        return np.array([[m11, m12], [m12, m22]]), coriolis + gravity
+
+    return terms
+
+
+def _compiled_rigid(p: RobotPlant) -> Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """``(M(q), C(q, q') q' + g(q))`` of a chain from the compiled CRBA/RNEA (record built once)."""
+    rec, n = p.robot().record(), p.n_joints
+
+    def terms(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mass, bias = np.zeros((n, n)), np.zeros(n)
+        rigid_terms(rec, np.ascontiguousarray(q), np.ascontiguousarray(v), mass, bias)
+        return mass, bias
+
+    return terms
+
+
+def _elastic_robot_np(p: RobotPlant, rigid) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Spong's reduced model in numpy around ``rigid(q, q') -> (M, C q' + g)``.
+
+    ``M q'' + C q' + g + F(q') = K (theta - q)``, ``J theta'' + B theta' + K (theta - q) = u``,
+    ``F_i = fv_i q_i' + fc_i tanh(q_i' / eps_i)``.
+    """
+    n = p.n_joints
+    K, J, B = np.array(p.K), np.array(p.J), np.array(p.B)
+    fv, fc, eps = np.array(p.fv), np.array(p.fc), np.array(p.eps)
+
+    def f(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        q, v, th, thd = x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:]
+        spring = K * (th - q)
+        mass, bias = rigid(q, v)
+        qdd = np.linalg.solve(mass, spring - fv * v - fc * np.tanh(v / eps) - bias)
+        return np.concatenate([v, qdd, thd, (np.asarray(u) - B * thd - spring) / J])
+
+    return f
+
+
+def _independent_np(p: IndependentLinks) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Each link's (1)-(2) on its own states ``x[i::n]``."""
+    n = p.n_joints
+
+    def f(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        dx = np.empty_like(x)
+        for i, link in enumerate(p.links):
+            dx[i::n] = plant_rhs_np(link, x[i::n], float(u[i]))
+        return dx
+
+    return f
+
+
+#: The numpy model of each plant kind :func:`simulate_reference` integrates (by component class).
+_MODELS: dict[type, Callable[[Any], Callable[[np.ndarray, Any], np.ndarray]]] = {
+    PlantParams: lambda p: lambda x, u: plant_rhs_np(p, x, float(u)),
+    IndependentLinks: _independent_np,
+    TwoLinkPlant: lambda p: _elastic_robot_np(p, _two_link_rigid_np(p)),
+    URDFPlant: lambda p: _elastic_robot_np(p, _compiled_rigid(p)),
+}
+
+
+def plant_model_np(plant: Any) -> Callable[[np.ndarray, Any], np.ndarray]:
+    """The right-hand side ``f(x, u) -> x'`` of ``plant`` in numpy (module docstring).
+
+    Parameters
+    ----------
+    plant : plant component
+        ``single-link``, ``independent-links``, ``two-link`` or ``urdf``.
+
+    Returns
+    -------
+    callable
+        ``f(x, u)`` with ``x`` of ``plant.n_state`` entries (rad, rad/s) and
+        ``u`` the ``n_joints`` applied torques (N m; a float for one joint).
+
+    Raises
+    ------
+    ConfigError
+        ``plant.kind``: a kind with no numpy model here.
+    """
+    make = _MODELS.get(type(plant))
+    if make is None:
+        kind = getattr(plant, "NAME", type(plant).__name__)
+        have = ", ".join(repr(c.NAME) for c in _MODELS)
+        raise ConfigError("plant.kind", f"simulate_reference has no numpy model of {kind!r} (it has: {have})")
+    return make(plant)
+
+
 class _ScipyPlant:
     """The plant of (1)-(2) in plain numpy, integrated by ``solve_ivp`` over each sample."""
 
     def __init__(self, cfg: Config, x0: np.ndarray, joint: bool, method: str, rtol: float,
                  atol: float) -> None:
-        self.plant, self.x, self.joint = cfg.plant, x0.copy(), joint
+        self.f, self.x, self.joint = plant_model_np(cfg.plant), x0.copy(), joint
         self.kw = {"method": method, "rtol": rtol, "atol": atol}
         self.T_s, self.m, self.h = cfg.sim.T_s, cfg.sim.steps_per_sample, cfg.sim.h
         self.bound = cfg.sim.divergence_bound
@@ -96,7 +220,7 @@ class _ScipyPlant:
     def state(self) -> np.ndarray:
         return self.x.copy()
 
-    def advance(self, u: float, k: int, rt: ControllerRuntime) -> tuple[int, int]:
+    def advance(self, u: float | np.ndarray, k: int, rt: ControllerRuntime) -> tuple[int, int]:
         t = k * self.m * self.h  # the engine's clock
         span = (t, t + self.T_s)
         nx = self.x.shape[0]
@@ -105,7 +229,7 @@ class _ScipyPlant:
 
             def rhs(tt: float, y: np.ndarray) -> np.ndarray:
                 dy = np.empty_like(y)
-                dy[:nx] = plant_rhs_np(self.plant, y[:nx], u)
+                dy[:nx] = self.f(y[:nx], u)
                 if y.shape[0] > nx:
                     dy[nx:] = rt.derivative(tt, y[:nx] + nrow, y[nx:])
                 return dy
@@ -115,7 +239,7 @@ class _ScipyPlant:
             self.x[:] = y[:nx]
             rt.set_states(y[nx:])
         else:
-            sol = solve_ivp(lambda _t, xx: plant_rhs_np(self.plant, xx, u), span, self.x, **self.kw)
+            sol = solve_ivp(lambda _t, xx: self.f(xx, u), span, self.x, **self.kw)
             self.x[:] = sol.y[:, -1]
             y = np.concatenate([self.x, rt.xc])
         bad = np.flatnonzero(~(np.abs(y) <= self.bound))
@@ -136,7 +260,9 @@ def simulate_reference(
     """Run the closed loop of ``cfg`` with scipy between controller samples.
 
     Same semantics as :func:`flexjoint.simulate` (module docstring) for the
-    ``"analytic"`` plant, through the same hybrid loop as the MuJoCo back-end
+    ``"analytic"`` plant of any kind :func:`plant_model_np` has (one joint or
+    ``n``: the held input is then the ``n`` torques), through the same hybrid
+    loop as the MuJoCo back-end
     (:func:`flexjoint.sim.loop.hybrid_loop`): measurement ``x + n_k`` at
     sample ``k``, first sample always updates, zero-order hold of
     ``sat(u_c)``, and the ``sim.controller_integration`` mode. Divergence (a
@@ -156,6 +282,11 @@ def simulate_reference(
     Returns
     -------
     SimResult
+
+    Raises
+    ------
+    ConfigError
+        ``cfg`` is not a Config, or its plant kind has no numpy model.
     """
     if not isinstance(cfg, Config):
         raise ConfigError("config", f"simulate_reference needs a Config (got {type(cfg).__name__})")
