@@ -651,10 +651,10 @@ def _table_class(path: Sequence[str | int], node: dict, parent: type | None) -> 
     """The component class the table ``node`` at ``path`` builds (``None``: not known, nothing to fill in)."""
     try:
         if len(path) == 1:
-            reg = _KINDED_SECTIONS.get(path[0])  # type: ignore[call-overload]
+            reg = _KINDED_SECTIONS.get(path[0])
             if reg is not None:
                 return reg.lookup(node.get("kind", _DEFAULT_KINDS[path[0]]))
-            return _PLAIN_SECTIONS.get(path[0])  # type: ignore[call-overload]
+            return _PLAIN_SECTIONS.get(path[0])
         if parent is None or not is_dataclass(parent):
             return None
         hints = _fields_of(parent)[0]
@@ -689,7 +689,7 @@ def _entries(root: dict, node: dict, cls: type | None, path: Sequence[str | int]
     for every joint when one entry is named (``*`` keeps the one table).
     """
     name, where = path[-1], _path_text(path)
-    value = node.get(name)  # type: ignore[call-overload]
+    value = node.get(name)
     kinded = name in getattr(cls, "SUB_KINDS", {})
     if isinstance(value, dict) and kinded:
         value = [value]
@@ -700,7 +700,7 @@ def _entries(root: dict, node: dict, cls: type | None, path: Sequence[str | int]
             if name not in names:
                 raise ConfigError(where, f"unknown key; allowed: {', '.join(names)}")
             comp = _build(cls, {k: v for k, v in node.items() if k in names}, _path_text(path[:-1]))
-            built = _dc_to_dict(comp).get(name)  # type: ignore[call-overload]
+            built = _dc_to_dict(comp).get(name)
         if not isinstance(built, list):
             raise ConfigError(where, f"is {_what(value if value is not None else built)}, not a list; an "
                               f"index ({where}[0] or {where}.0, counted from 0) selects an entry of a list")
@@ -716,7 +716,7 @@ def _entries(root: dict, node: dict, cls: type | None, path: Sequence[str | int]
         have = n if broadcast else len(value)
         raise ConfigError(f"{where}[{index}]", f"no such entry: {where} has {have} "
                           f"entries{one}, indices 0 to {n - 1} (counted from 0: joint 1 is {where}[0])")
-    node[name] = value  # type: ignore[index]
+    node[name] = value
     return value
 
 

@@ -268,7 +268,11 @@ def simulate_reference(
     ``sat(u_c)``, and the ``sim.controller_integration`` mode. Divergence (a
     non-finite value or one above ``sim.divergence_bound``) is detected at the
     end of each sample interval, so ``t_end`` of a diverged run has sample
-    resolution (the engine resolves the step).
+    resolution (the engine resolves the step). In ``"joint"`` mode a control
+    law whose state derivative switches (``antiwindup = "freeze"``) makes the
+    adaptive step collapse where the switch chatters (``two-link-etabtc``: the
+    fourth sample did not finish in three minutes; with ``antiwindup =
+    "none"`` ten samples take about 0.3 s); use ``"sampled"`` there.
 
     Parameters
     ----------
