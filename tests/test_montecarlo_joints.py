@@ -14,9 +14,10 @@ import pandas as pd
 import pytest
 
 from flexjoint.cli import main
+from flexjoint.config import config_to_dict
 from flexjoint.errors import ConfigError
 from flexjoint.jobs import ResultStore
-from flexjoint.jobs.montecarlo import default_dists, montecarlo_job
+from flexjoint.jobs.montecarlo import default_dists, draw_overrides, montecarlo_job, parse_dist
 from flexjoint.presets import preset_dict
 from flexjoint.scenario import load_scenario
 from flexjoint.sim.simulate import initial_state
@@ -72,3 +73,22 @@ def test_x0_spread_of_the_wrong_length_is_bad_input():
     job = montecarlo_job(one, {"preset": "paper-v1"}, 2, 1, default_dists(0.1), [0.1, 0, 0, 0])
     assert [c.name for c in job.columns] == ["plant.K", "plant.J", "plant.B", "plant.M",
                                              "sim.x0[0]", "sim.x0[1]", "sim.x0[2]", "sim.x0[3]"]
+
+
+def test_dist_on_one_entry_draws_what_the_whole_list_draws_for_that_joint():
+    """``--dist plant.K[1]=rel:f``: joint 2 alone, from the stream joint 2 has in a ``plant.K`` draw."""
+    base = load_scenario(preset="two-link-model", overrides=SETS)
+    data = config_to_dict(base)
+    one = parse_dist("plant.K[1]=rel:0.2", data)
+    whole = parse_dist("plant.K=rel:0.2", data)
+    for seed in (3, 7):
+        a, b = draw_overrides(base, [one], seed), draw_overrides(base, [whole], seed)
+        assert list(a) == ["plant.K[1]"] and a["plant.K[1]"] == b["plant.K"][1] != base.plant.K[1]
+        assert base.with_overrides(a).plant.K == (base.plant.K[0], a["plant.K[1]"])
+    job = montecarlo_job(base, {"preset": "two-link-model"}, 2, 1, [one])
+    assert [c.name for c in job.columns] == ["plant.K[1]"]
+    etabtc = config_to_dict(load_scenario(preset="two-link-etabtc"))
+    assert parse_dist("controller.joints.1.k1=rel:0.1", etabtc).key == "controller.joints.1.k1"
+    with pytest.raises(ConfigError) as err:
+        parse_dist("plant.K[2]=rel:0.2", data)
+    assert "indices 0 to 1 (counted from 0" in err.value.message

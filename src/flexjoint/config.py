@@ -64,6 +64,7 @@ __all__ = [
     "config_from_dict",
     "config_to_dict",
     "apply_overrides",
+    "value_at",
     "load_config",
     "dumps_config",
     "REFERENCES",
@@ -772,6 +773,30 @@ def _assign(root: dict, node: Any, cls: type | None, path: list[str | int], i: i
     if not isinstance(child, dict):
         raise ConfigError(_path_text(path), f"{_path_text(here)} is {_what(child)}, not a table")
     _assign(root, child, _table_class(here, child, cls), path, i + 1, value, None)
+
+
+def value_at(data: dict, key: str) -> Any:
+    """The value at override key ``key`` (``plant.K[1]``, ``controller.joints.0.k1``) in nested ``data``.
+
+    Nothing is filled in: use the complete dict of :func:`config_to_dict` to
+    read per-joint values that the scenario file leaves to their defaults.
+
+    Raises
+    ------
+    KeyError
+        ``data`` has no value there (``*`` names no single value).
+    ConfigError
+        ``key`` is not an override key.
+    """
+    node: Any = data
+    for p in _parse_key(key):
+        if isinstance(p, int) and isinstance(node, list) and p < len(node):
+            node = node[p]
+        elif isinstance(p, str) and p != ALL_ENTRIES and isinstance(node, dict) and p in node:
+            node = node[p]
+        else:
+            raise KeyError(key)
+    return node
 
 
 def apply_overrides(data: dict, overrides: dict[str, Any] | list[str]) -> dict:

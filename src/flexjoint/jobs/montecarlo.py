@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Config, config_to_dict
+from ..config import Config, config_to_dict, value_at
 from ..errors import ConfigError
 from ..sim.simulate import initial_state
 from .design import (
@@ -114,7 +114,7 @@ def parse_dist(text: str, base: dict[str, Any]) -> Distribution:
     """Parse ``KEY=rel:f``, ``KEY=uniform:lo:hi`` or ``KEY=normal:mu:sd``."""
     key, spec = parse_assignment(text, "--dist")
     where = f"--dist {key}"
-    leaves = config_leaves(base)
+    leaves = _with_entry(config_leaves(base), base, key)
     cur = leaves.get(key)
     kind = spec.split(":")[0]
     per_joint = (kind == "rel" and isinstance(cur, list) and bool(cur)
@@ -154,6 +154,16 @@ def default_dists(spread: float, keys: Sequence[str] = DEFAULT_KEYS) -> list[Dis
     return [Distribution(k, "rel", float(spread)) for k in keys]
 
 
+def _with_entry(leaves: dict[str, Any], data: dict, key: str) -> dict[str, Any]:
+    """``leaves`` with the value of ``key`` added when it names a list entry (``plant.K[1]``)."""
+    if key not in leaves and ("[" in key or any(p.isdigit() for p in key.split("."))):
+        try:
+            leaves[key] = value_at(data, key)
+        except (KeyError, ConfigError):
+            pass
+    return leaves
+
+
 def _key_stream(seed: int, key: str) -> np.random.Generator:
     return child_rng(seed, zlib.crc32(key.encode()))
 
@@ -178,10 +188,11 @@ def draw_overrides(
         Half-widths of the uniform initial-state offsets (rad, rad/s): 4 (of
         ``q, q', theta, theta'``, for every joint) or one per state.
     """
-    leaves = config_leaves(config_to_dict(base))
+    data = config_to_dict(base)
+    leaves = config_leaves(data)
     out: dict[str, Any] = {}
     for d in dists:
-        nominal = leaves.get(d.key, 0.0)
+        nominal = _with_entry(leaves, data, d.key).get(d.key, 0.0)
         if isinstance(nominal, list | tuple):  # one value per joint: each drawn from its own stream
             out[d.key] = [d.draw(_key_stream(seed, f"{d.key}[{i}]"), float(v)) for i, v in enumerate(nominal)]
         else:
