@@ -1,6 +1,6 @@
 # flexjoint: two commands do everything on a fresh machine.
 #   make reproduce   set up .venv if missing, install, run the paper reproduction
-#   make test        same set-up, then lint and the whole test suite
+#   make test        same set-up, then lint and the test suite (make test-long: the long checks)
 # Afterwards the command is .venv/bin/flexjoint (or: source .venv/bin/activate; flexjoint ...).
 PYTHON ?= python3
 VENV := .venv
@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed-stamp
 # pip prints one line per package it collects, downloads and installs (no progress bars in logs)
 PIP_FLAGS := --progress-bar off
 
-.PHONY: reproduce test lint bench clean
+.PHONY: reproduce test test-long lint bench clean
 
 $(PY):
 	@echo "[make] creating the virtual environment $(VENV) with $(PYTHON)"
@@ -32,7 +32,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 
 test: $(STAMP) lint
-	$(PY) -m pytest -q -n 2 --dist worksteal --durations=20
+	$(PY) -m pytest -q -n 2 --dist worksteal --durations=20 -m "not long"
+
+# the checks marked long (each compiles a large closed loop for minutes: the UR5's)
+test-long: $(STAMP)
+	$(PY) -m pytest -q -m long --durations=5
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_engine.py

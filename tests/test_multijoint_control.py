@@ -112,6 +112,7 @@ def test_pd_gravity_regulates_to_tomeis_equilibrium():
     assert np.max(np.abs(x[2:4])) < 2e-3 and np.max(np.abs(x[6:8])) < 2e-3
 
 
+@pytest.mark.long  # compiling this closed loop takes 2 to 3 minutes (the chain's jets and dynamics)
 def test_ur5_computed_torque_tracks():
     res = fj.simulate(_cfg("ur5-model", **{"sim.t_end": 0.5}))
     assert res.ok

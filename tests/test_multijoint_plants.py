@@ -51,7 +51,7 @@ def test_rhs_is_the_robot_layer(plant, robot):
     _dispatched_rhs(plant.record(), x, u, dy)
     np.testing.assert_array_equal(dy, dx)
     if n > 2:
-        return  # the UR5 closed loop (its RK4 step included) runs in test_multijoint_control
+        return  # the UR5 closed loop (its RK4 step included): the long check in test_multijoint_control
     # one RK4 step through the engine's rk4_plant_step against the robot layer's own
     h = 1e-3
     y = np.zeros(4 * n)

@@ -12,6 +12,7 @@ Only 127.0.0.1 is used.
 
 from __future__ import annotations
 
+import select
 import socket
 import time
 from collections import Counter
@@ -64,7 +65,6 @@ class Endpoint:
         self.received: Counter[str] = Counter()
         self.received_bytes = 0
         self.rejected: Counter[str] = Counter()
-        self._timeout: float | None = -1.0
 
     def close(self) -> None:
         """Close the socket."""
@@ -83,12 +83,17 @@ class Endpoint:
     def recv(self, timeout: float | None) -> tuple[bytes, tuple[str, int]] | None:
         """One datagram, waiting at most ``timeout`` s (0: do not wait); ``None`` if none came."""
         sock = self.sock
-        if self._timeout != timeout:
-            sock.settimeout(timeout)
-            self._timeout = timeout
+        # Waiting in select, not with a socket timeout: CPython waits out a socket timeout with
+        # poll() in whole milliseconds, rounded up, so a 0.3 ms wait lasted 1.1 ms (measured on
+        # this machine: select overshoots by about 0.08 ms), which made every realtime tick at
+        # 1 kHz late. The socket itself stays blocking (sends never fail on a full buffer).
+        if timeout is None or timeout > 0.0:
+            ready, _, _ = select.select([sock], [], [], timeout)
+            if not ready:
+                return None
         try:
-            data, addr = sock.recvfrom(65536)
-        except (TimeoutError, BlockingIOError):
+            data, addr = sock.recvfrom(65536, socket.MSG_DONTWAIT)
+        except BlockingIOError:
             return None
         self.received_bytes += len(data)
         return data, addr
