@@ -21,9 +21,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pandas.api.types import is_bool_dtype, is_numeric_dtype
 
+from ..config import apply_overrides, config_from_dict
 from ..io import atomic_file
 from ..plots import METRIC_LABELS, command_axis, metric_label
+from ..plots_multijoint import multijoint_figures
+from ..sim import simulate
 
 __all__ = [
     "sweep_figures",
@@ -37,6 +41,8 @@ SWEEP_METRICS = ("rms_z1", "updates")
 
 
 def _plt():
+    # pyplot is imported here, after the Agg backend is chosen (matplotlib.use must come before
+    # pyplot picks a backend); matplotlib itself is already loaded by ..plots
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -64,8 +70,6 @@ def sweep_figures(
     out: list[Path] = []
     ok = df[df["status"] == "ok"]
     bad = df[df["status"] != "ok"]
-    from pandas.api.types import is_bool_dtype, is_numeric_dtype
-
     numeric = [
         p for p in params if p in df and is_numeric_dtype(df[p]) and not is_bool_dtype(df[p])
     ]
@@ -143,9 +147,6 @@ def montecarlo_figures(df, base: dict[str, Any], folder: str | Path) -> list[Pat
     symmetric-log axis, so a command far beyond ``u_max`` does not flatten
     the applied input to a line.
     """
-    from ..config import apply_overrides, config_from_dict
-    from ..sim import simulate
-
     plt = _plt()
     folder = Path(folder)
     out: list[Path] = []
@@ -176,8 +177,6 @@ def montecarlo_figures(df, base: dict[str, Any], folder: str | Path) -> list[Pat
         cfg = config_from_dict(apply_overrides(base, overrides))
         res = simulate(cfg)
         if cfg.n_joints > 1:  # several joints: the per-joint figures of the worst run
-            from ..plots_multijoint import multijoint_figures
-
             out += multijoint_figures(res, folder / "montecarlo_worst")
             return out
         u_max = float(cfg.saturation.u_max)
