@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
+from .composite import broadcast_tables, member_tables
 from .errors import ConfigError, check_divisor, check_finite, check_nonnegative, check_positive
 from .records import make_record
 from .registry import REFERENCES, ref_eval
@@ -217,17 +218,8 @@ class PerJoint:
     kind: str = field(default="per-joint", init=False)
 
     def __post_init__(self) -> None:
-        joints = tuple(self.joints) if isinstance(self.joints, list | tuple) else (self.joints,)
-        if not joints:
-            raise ConfigError("reference.joints", "needs at least one single-joint reference table")
-        for i, r in enumerate(joints):
-            if type(r) not in REFERENCES.values() or isinstance(r, PerJoint) or \
-                    not REFERENCES.has(type(r), "eval"):
-                raise ConfigError(f"reference.joints[{i}].kind",
-                                  f"{getattr(r, 'NAME', type(r).__name__)!r} is not a single-joint reference")
-        if len({r.NAME for r in joints}) > 1:
-            raise ConfigError("reference.joints", "all joints need the same kind (their records share one "
-                              f"layout); got {sorted({r.NAME for r in joints})}")
+        joints = member_tables(self.joints, "reference.joints", "single-joint reference", "joints",
+                               _check_joint_reference, why="their records share one layout")
         object.__setattr__(self, "joints", joints)
 
     @property
@@ -237,12 +229,8 @@ class PerJoint:
 
     def broadcast(self, n: int) -> PerJoint:
         """This reference for a plant of ``n`` joints (one table is used for all)."""
-        if len(self.joints) == n:
-            return self
-        if len(self.joints) == 1:
-            return replace(self, joints=self.joints * n)
-        raise ConfigError("reference.joints",
-                          f"needs 1 or {n} tables, one per joint (got {len(self.joints)})")
+        joints = broadcast_tables(self.joints, n, "reference.joints", "joint")
+        return self if joints is self.joints else replace(self, joints=joints)
 
     def record(self) -> Any:
         """The compiled record: the joints' records (a tuple of one type)."""
@@ -251,6 +239,13 @@ class PerJoint:
     def __call__(self, t: float) -> np.ndarray:
         """Each joint's reference and its derivatives 1..4 at ``t`` (s), shape ``(n, N_DERIV)``."""
         return np.array([r(t) for r in self.joints])
+
+
+def _check_joint_reference(i: int, r: Any) -> None:
+    """``ConfigError`` unless ``r`` is a registered single-joint reference (table ``i``)."""
+    if type(r) not in REFERENCES.values() or isinstance(r, PerJoint) or not REFERENCES.has(type(r), "eval"):
+        raise ConfigError(f"reference.joints[{i}].kind",
+                          f"{getattr(r, 'NAME', type(r).__name__)!r} is not a single-joint reference")
 
 
 @njit(cache=True)

@@ -40,6 +40,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
+from ..composite import broadcast_tables, member_tables
 from ..errors import ConfigError
 from ..plant import PlantParams
 from ..records import make_record
@@ -81,20 +82,8 @@ class Decentralised(ControllerBase):
     joints: tuple[Any, ...] = field(default_factory=lambda: (ETABTC(),))
 
     def __post_init__(self) -> None:
-        joints = tuple(self.joints) if isinstance(self.joints, list | tuple) else (self.joints,)
-        if not joints:
-            raise ConfigError("controller.joints", "needs at least one single-joint controller table")
-        kinds = set()
-        for i, c in enumerate(joints):
-            cls = type(c)
-            if cls not in CONTROLLERS.values():
-                raise ConfigError(f"controller.joints[{i}]", f"{cls.__name__} is not a registered controller")
-            if not CONTROLLERS.has(cls, "eval") or isinstance(c, Decentralised):
-                raise ConfigError(f"controller.joints[{i}].kind",
-                                  f"{c.NAME!r} is not a single-joint law (it has no one-joint eval)")
-            kinds.add(c.NAME)
-        if len(kinds) > 1:
-            raise ConfigError("controller.joints", f"all joints need the same kind (got {sorted(kinds)})")
+        joints = member_tables(self.joints, "controller.joints", "single-joint controller", "joints",
+                               _check_joint)
         object.__setattr__(self, "joints", joints)
 
     # ---- sizes -------------------------------------------------------------
@@ -105,12 +94,8 @@ class Decentralised(ControllerBase):
 
     def broadcast(self, n: int) -> Decentralised:
         """This composite for a plant of ``n`` joints (one table is used for all)."""
-        if len(self.joints) == n:
-            return self
-        if len(self.joints) == 1:
-            return replace(self, joints=self.joints * n)
-        raise ConfigError("controller.joints",
-                          f"needs 1 or {n} tables, one per joint (got {len(self.joints)})")
+        joints = broadcast_tables(self.joints, n, "controller.joints", "joint")
+        return self if joints is self.joints else replace(self, joints=joints)
 
     def _diag_width(self, c: Any) -> int:
         return max(len(c.diag_names), 1)
@@ -150,6 +135,16 @@ class Decentralised(ControllerBase):
             mem_off=_offsets([max(c.n_mem, 1) for c in self.joints]),
             diag_off=_offsets([self._diag_width(c) for c in self.joints]),
         )
+
+
+def _check_joint(i: int, c: Any) -> None:
+    """``ConfigError`` unless ``c`` is a registered single-joint law (table ``i``)."""
+    cls = type(c)
+    if cls not in CONTROLLERS.values():
+        raise ConfigError(f"controller.joints[{i}]", f"{cls.__name__} is not a registered controller")
+    if not CONTROLLERS.has(cls, "eval") or isinstance(c, Decentralised):
+        raise ConfigError(f"controller.joints[{i}].kind",
+                          f"{c.NAME!r} is not a single-joint law (it has no one-joint eval)")
 
 
 def _layout(rec: Any) -> Any:

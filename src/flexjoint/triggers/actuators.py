@@ -40,6 +40,7 @@ from typing import Any, ClassVar
 
 from numba import njit
 
+from ..composite import broadcast_tables, member_tables
 from ..errors import ConfigError
 from ..records import make_record
 from ..registry import TRIGGERS, trig_check
@@ -74,14 +75,8 @@ class PerActuator(TriggerBase):
     actuators: tuple[Any, ...] = field(default_factory=lambda: (Periodic(),))
 
     def __post_init__(self) -> None:
-        acts = tuple(self.actuators) if isinstance(self.actuators, list | tuple) else (self.actuators,)
-        if not acts:
-            raise ConfigError("trigger.actuators", "needs at least one single-actuator rule table")
-        for i, r in enumerate(acts):
-            _check_rule(r, f"trigger.actuators[{i}].kind")
-        if len({r.NAME for r in acts}) > 1:
-            raise ConfigError("trigger.actuators",
-                              f"all actuators need the same kind (got {sorted({r.NAME for r in acts})})")
+        acts = member_tables(self.actuators, "trigger.actuators", "single-actuator rule", "actuators",
+                             lambda i, r: _check_rule(r, f"trigger.actuators[{i}].kind"))
         object.__setattr__(self, "actuators", acts)
 
     @property
@@ -95,12 +90,8 @@ class PerActuator(TriggerBase):
 
     def broadcast(self, n: int) -> PerActuator:
         """This trigger for ``n`` actuators (one table is used for all)."""
-        if len(self.actuators) == n:
-            return self
-        if len(self.actuators) == 1:
-            return replace(self, actuators=self.actuators * n)
-        raise ConfigError("trigger.actuators",
-                          f"needs 1 or {n} tables, one per actuator (got {len(self.actuators)})")
+        acts = broadcast_tables(self.actuators, n, "trigger.actuators", "actuator")
+        return self if acts is self.actuators else replace(self, actuators=acts)
 
     def check_choices(self) -> None:
         for r in self.actuators:
