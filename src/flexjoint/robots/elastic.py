@@ -396,7 +396,20 @@ def rhs(r, x, u, dx):
 
 @njit(cache=True, inline="always")
 def rk4_step(r, x, u, h, out):
-    """One classical Runge-Kutta step of length ``h`` (s) with ``u`` held; result in ``out``."""
+    """One classical Runge-Kutta step of length ``h`` (s) with ``u`` held; result in ``out``.
+
+    The robot layer's own step, for :func:`simulate_open_loop` and the robot
+    tests (tests/test_robots.py, tests/test_multijoint_plants.py), on a
+    :class:`RobotRecord` with its scratch arrays ``w_k1..w_k4``, ``w_x``.
+    The engine's :func:`flexjoint.sim.engine.rk4_plant_step` is the same
+    arithmetic (its result equals this one, test_multijoint_plants) but stays
+    a second function: it calls the plant registry's ``plant_rhs``, which
+    knows the plant kinds' records (a ``"two-link"`` or ``"urdf"`` plant's
+    record type, not :class:`RobotRecord`), and the engine imports this
+    module through those kinds, so calling it from here would be an import
+    cycle; sharing one step through an ``rhs`` passed as a function argument
+    would change what numba compiles and caches for every plant kind.
+    """
     m = x.shape[0]
     k1, k2, k3, k4 = r.w_k1, r.w_k2, r.w_k3, r.w_k4
     xs = r.w_x

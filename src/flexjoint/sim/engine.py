@@ -115,7 +115,16 @@ def _joint_deriv(plant, ctrl, ref, nx, nc, t, y, u, nrow, dy, xm, yd, mem, diag,
 
 @njit(cache=True, inline="always", error_model="numpy")
 def rk4_plant_step(plant, x, u, h, k1, k2, k3, k4, tmp) -> None:
-    """One classical RK4 step of the plant alone with constant input ``u`` (in place)."""
+    """One classical RK4 step of the plant alone with constant input ``u`` (in place).
+
+    The engine's step for every plant kind (the hybrid loop below, the network
+    plant glue and the tests' step drivers), through the registry's
+    ``plant_rhs`` on the kind's record, scratch ``k1..k4``, ``tmp`` from the
+    workspace. :func:`flexjoint.robots.elastic.rk4_step` is the robot layer's
+    copy on a :class:`~flexjoint.robots.elastic.RobotRecord` (its own rhs, its
+    own scratch): that layer sits below this module (this module imports it
+    through the plant kinds), so it cannot call this step; see its docstring.
+    """
     n = x.shape[0]
     plant_rhs(plant, x, u, k1)
     for j in range(n):
