@@ -10,11 +10,16 @@
   two-link torque equal the jet RNEA's; the resulting open-loop input keeps
   the link on ``q_d`` within 1e-4 rad over 20 s;
 * energy conservation without friction, damping and input; RK4 order 4.
+
+The measurements against Pinocchio, MuJoCo and the flat output are the functions of
+benchmarks/verify_multijoint.py (which prints them for docs/multijoint.md); the tests bound them.
 """
 
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -25,8 +30,19 @@ from flexjoint.errors import ConfigError
 from flexjoint.robots import ElasticJoints, ElasticRobot, models, parse_urdf
 from flexjoint.robots import chain as ch
 from flexjoint.robots import twolink as tl
-from flexjoint.robots.elastic import flat_inputs, rhs, rigid_terms, simulate_open_loop
+from flexjoint.robots.elastic import rhs, simulate_open_loop
 from flexjoint.robots.mjcf import to_mjcf
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from verify_multijoint import (  # noqa: E402
+    FLAT_OFFSETS,
+    flat_error,
+    mujoco_errors,
+    pin_model,
+    pinocchio_errors,
+    rel,
+    sines,
+)
 
 PAYLOAD = """
   <joint name="tip" type="fixed">
@@ -37,16 +53,6 @@ PAYLOAD = """
       <inertia ixx="0.01" ixy="0.001" ixz="0.0" iyy="0.02" iyz="0.002" izz="0.03"/></inertial>
   </link>
 </robot>"""
-
-
-def pin_model(urdf: str, gravity):
-    model = pin.buildModelFromXML(urdf)
-    model.gravity.linear[:] = gravity
-    return model, model.createData()
-
-
-def rel(a, b):
-    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
 
 
 def cases():
@@ -76,30 +82,9 @@ def cases():
 
 @pytest.mark.parametrize("name", list(cases()))
 def test_rigid_terms_against_pinocchio(name):
-    robot, urdf, gravity = cases()[name]
-    model, data = pin_model(urdf, gravity)
-    r = robot.record()
-    n = robot.n
-    rng = np.random.default_rng(7)
-    zero = np.zeros(n)
-    for _ in range(20):
-        q, v, tau = rng.uniform(-math.pi, math.pi, n), rng.uniform(-3, 3, n), rng.uniform(-20, 20, n)
-        mass, bias, grav = np.zeros((n, n)), np.zeros(n), np.zeros(n)
-        rigid_terms(r, q, v, mass, bias)
-        rigid_terms(r, q, zero, np.zeros((n, n)), grav)
-        m_ref = pin.crba(model, data, q)
-        m_ref = np.triu(m_ref) + np.triu(m_ref, 1).T
-        g_ref = pin.computeGeneralizedGravity(model, data, q)
-        c_ref = pin.nonLinearEffects(model, data, q, v) - g_ref
-        assert rel(mass, m_ref) < 1e-10
-        assert rel(grav, g_ref) < 1e-10
-        assert rel(bias - grav, c_ref) < 1e-10
-        # forward dynamics through the elastic RHS: link torque = K (theta - q) - F(q')
-        x = np.concatenate([q, v, q + tau / np.array(robot.joints.stiffness), np.zeros(n)])
-        dx = np.zeros(4 * n)
-        rhs(r, x, np.zeros(n), dx)
-        link_tau = tau - np.array(robot.joints.link_viscous) * v
-        assert rel(dx[n : 2 * n], pin.aba(model, data, q, v, link_tau)) < 1e-10
+    # M, C q', g and the forward dynamics (link torque K (theta - q) - F(q')), 20 random states
+    worst = pinocchio_errors(*cases()[name])
+    assert np.all(worst < 1e-10), worst
 
 
 def test_closed_form_pieces_against_pinocchio():
@@ -162,38 +147,15 @@ def test_parser_rejects_what_it_cannot_model(tmp_path):
 # ---------------------------------------------------------------------------
 # MuJoCo: the same elastic robot built from rotor bodies and tendon springs
 # ---------------------------------------------------------------------------
-def mujoco_run(robot, x0, u, h, sub):
-    n = robot.n
-    model = mujoco.MjModel.from_xml_string(to_mjcf(robot, h))
-    data = mujoco.MjData(model)
-    assert model.nq == 2 * n and model.ntendon == n
-    data.qpos[:n], data.qvel[:n] = x0[:n], x0[n : 2 * n]
-    data.qpos[n:], data.qvel[n:] = x0[2 * n : 3 * n], x0[3 * n :]
-    out = np.zeros((len(u) + 1, 4 * n))
-    out[0] = x0
-    for s in range(len(u)):
-        data.ctrl[:] = u[s]
-        mujoco.mj_step(model, data, nstep=sub)
-        out[s + 1] = np.concatenate([data.qpos[:n], data.qvel[:n], data.qpos[n:], data.qvel[n:]])
-    return out
-
-
 @pytest.mark.parametrize("which", ["two-link", "ur5"])
 def test_open_loop_against_mujoco(which):
     robot = models.two_link() if which == "two-link" else models.ur5()
-    n, h, sub, t_end = robot.n, 1e-4, 10, 5.0
-    samples = int(round(t_end / (h * sub)))
-    t = np.arange(samples) * h * sub
-    u = np.array([(0.5 + 0.2 * i) * np.sin((1.0 + 0.3 * i) * t) for i in range(n)]).T.copy()
-    x0 = np.zeros(4 * n)
-    x0[:n] = np.linspace(0.1, 0.4, n)
-    x0[2 * n : 3 * n] = x0[:n] + 0.02
-    ours = np.zeros((samples + 1, 4 * n))
-    simulate_open_loop(robot.record(), x0, u, h, sub, ours)
-    ref = mujoco_run(robot, x0, u, h, sub)
-    assert np.ptp(ours[:, :n], axis=0).min() > 0.1  # the links really move
-    assert np.max(np.abs(ours[:, :n] - ref[:, :n])) < 1e-6
-    assert np.max(np.abs(ours[:, 2 * n : 3 * n] - ref[:, 2 * n : 3 * n])) < 1e-6
+    model = mujoco.MjModel.from_xml_string(to_mjcf(robot, 1e-4))
+    assert model.nq == 2 * robot.n and model.ntendon == robot.n  # link and rotor hinges, n springs
+    dq, dth, moved = mujoco_errors(robot, h=1e-4, sub=10, t_end=5.0)
+    assert moved > 0.1  # the links really move
+    assert dq < 1e-6
+    assert dth < 1e-6
 
 
 def test_mujoco_spring_sign_is_physical():
@@ -212,21 +174,6 @@ def test_mujoco_spring_sign_is_physical():
 # ---------------------------------------------------------------------------
 # exact inverse dynamics with q as flat output
 # ---------------------------------------------------------------------------
-def sines(t, n, offset=None):
-    """q_d_i = offset_i + sum_k A sin(w t + phi) (within +-0.65 rad of the offset), derivatives 0..4.
-
-    Shape (N, 5, n).
-    """
-    t = np.asarray(t)[:, None]
-    out = np.zeros((t.shape[0], 5, n))
-    for i in range(n):
-        for amp, w, ph in ((0.3, 0.8 + 0.1 * i, 0.2 * i), (0.15, 1.7 + 0.2 * i, 1.0 + i)):
-            for k in range(5):
-                out[:, k, i] += (amp * w**k * np.sin(w * t + ph + k * math.pi / 2))[:, 0]
-        out[:, 0, i] += 0.2 * (i % 2) + (0.0 if offset is None else offset[i])
-    return out
-
-
 def test_two_link_closed_form_derivatives_equal_jet_rnea():
     p = tl.twolink_record(models.TWO_LINK_ARM)
     c = ch.chain_record(parse_urdf(models.TWO_LINK_ARM.to_urdf()), (0.0, -9.81, 0.0))
@@ -265,20 +212,11 @@ def test_flat_inverse_dynamics_tracks_open_loop(which):
                 2, j.stiffness, j.rotor_inertia, j.rotor_damping, j.link_viscous, 0.2, 0.05
             )
         )
-    n, h, t_end = robot.n, 1e-4, 20.0
-    steps = int(round(t_end / h))
-    r = robot.record()
-    # about the hanging configuration (two-link q1 = -pi/2; UR5 upper arm down): there the
-    # open-loop error dynamics are damped; about the horizontal the two-link's grow (docs/multijoint.md)
-    offset = (-math.pi / 2, 0.0) if which == "two-link" else (0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0)
-    d = sines(np.arange(steps + 1) * h, n, offset)
-    states, inputs = np.zeros((steps + 1, 4 * n)), np.zeros((steps + 1, n))
-    flat_inputs(r, d, states, inputs)
-    traj = np.zeros((steps + 1, 4 * n))
-    simulate_open_loop(r, states[0], inputs[:-1], h, 1, traj)  # u(t_k) held over [t_k, t_k + h)
-    err = np.max(np.abs(traj[:, :n] - d[:, 0, :]))
+    # about the hanging configuration (FLAT_OFFSETS): there the open-loop error dynamics are
+    # damped; about the horizontal the two-link's grow (docs/multijoint.md)
+    err, u_peak = flat_error(robot, FLAT_OFFSETS[which], h=1e-4, t_end=20.0)  # u(t_k) held over each h
     assert err <= 1e-4, err
-    assert np.max(np.abs(inputs)) > 1.0  # a real, nonzero torque profile
+    assert u_peak > 1.0  # a real, nonzero torque profile
 
 
 # ---------------------------------------------------------------------------
