@@ -16,7 +16,7 @@ joint. Long series are thinned for display (:func:`flexjoint.plots.thin`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,46 +62,60 @@ def _tail_metrics(t: np.ndarray, z: np.ndarray, t_end: float) -> tuple[float, fl
     return rms, mx
 
 
-def _tracking(res: Any, n: int) -> Any:
+def _joint_panels(res: Any, n: int, title: str, draw: Callable[[Any, int], tuple[np.ndarray, str]],
+                  legend_cols: int = 0) -> Any:
+    """One panel per joint, stacked over a shared time axis.
+
+    ``draw(ax, i)`` draws joint ``i``'s curves in ``ax`` and returns the series
+    whose last point marks where a diverged run stopped, and the panel's y
+    label. ``legend_cols``: the first panel's legend above it in that many
+    columns (0: none). ``title`` follows the run's name in the figure title.
+    """
     fig, axes = _new_figure(n, 1, height=1.7 if n > 3 else 2.2, width=7.5)
-    t = res.t
     for i in range(n):
         ax = axes[i, 0]
-        _line(ax, t, res.yd[:, i, 0], color="0.45", lw=1.6, ls="--", label="reference $y_{d}$")
-        _line(ax, t, res.x[:, i], color="tab:blue", lw=1.0, label="link angle $q$")
-        _mark_end(ax, res, t, res.x[:, i], "tab:red", text=i == 0, xmax=_xmax(res))
-        ax.set_ylabel(f"$q_{{{i + 1}}}$ (rad)")
-    axes[0, 0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncols=2, frameon=False)
-    fig.suptitle(f"{_name(res)}: joint tracking", fontsize=10)
+        y, ylabel = draw(ax, i)
+        _mark_end(ax, res, res.t, y, "tab:red", text=i == 0, xmax=_xmax(res))
+        ax.set_ylabel(ylabel)
+    if legend_cols:
+        axes[0, 0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncols=legend_cols, frameon=False)
+    fig.suptitle(f"{_name(res)}: {title}", fontsize=10)
     axes[-1, 0].set_xlabel("time (s)")
     return fig
+
+
+def _tracking(res: Any, n: int) -> Any:
+    t = res.t
+
+    def draw(ax: Any, i: int) -> tuple[np.ndarray, str]:
+        _line(ax, t, res.yd[:, i, 0], color="0.45", lw=1.6, ls="--", label="reference $y_{d}$")
+        _line(ax, t, res.x[:, i], color="tab:blue", lw=1.0, label="link angle $q$")
+        return res.x[:, i], f"$q_{{{i + 1}}}$ (rad)"
+
+    return _joint_panels(res, n, "joint tracking", draw, legend_cols=2)
 
 
 def _error(res: Any, n: int) -> Any:
-    fig, axes = _new_figure(n, 1, height=1.7 if n > 3 else 2.2, width=7.5)
     t = res.t
     z = res.z1
     t_end = float(res.config.sim.t_end)
-    for i in range(n):
-        ax = axes[i, 0]
+
+    def draw(ax: Any, i: int) -> tuple[np.ndarray, str]:
         _line(ax, t, z[:, i], color="tab:blue", lw=1.0)
         ax.axhline(0.0, color="0.5", lw=0.6)
-        _mark_end(ax, res, t, z[:, i], "tab:red", text=i == 0, xmax=_xmax(res))
         rms, tail = _tail_metrics(t, z[:, i], t_end)
         ax.set_title(f"joint {i + 1}: RMS {rms:.3g} rad, largest over the second half {tail:.3g} rad",
                      fontsize=8, loc="left")
-        ax.set_ylabel(f"$z_{{1,{i + 1}}}$ (rad)")
-    fig.suptitle(f"{_name(res)}: tracking errors $z_1 = q - y_d$", fontsize=10)
-    axes[-1, 0].set_xlabel("time (s)")
-    return fig
+        return z[:, i], f"$z_{{1,{i + 1}}}$ (rad)"
+
+    return _joint_panels(res, n, "tracking errors $z_1 = q - y_d$", draw)
 
 
 def _input(res: Any, n: int) -> Any:
-    fig, axes = _new_figure(n, 1, height=1.7 if n > 3 else 2.2, width=7.5)
     t = res.t
     lim = _limits(res, n)
-    for i in range(n):
-        ax = axes[i, 0]
+
+    def draw(ax: Any, i: int) -> tuple[np.ndarray, str]:
         _line(ax, t, res.u_c[:, i], color="tab:orange", lw=1.0, label="held command $u_c$")
         _line(ax, t, res.u[:, i], color="tab:blue", lw=0.9, label="applied $u$")
         if lim is not None:
@@ -112,12 +126,9 @@ def _input(res: Any, n: int) -> Any:
             finite = res.u[:, i][np.isfinite(res.u[:, i])]
             top = max(lim[i], float(np.max(np.abs(finite))) if finite.size else lim[i]) * 1.15
             ax.set_ylim(-top, top)
-        _mark_end(ax, res, t, res.u[:, i], "tab:red", text=i == 0, xmax=_xmax(res))
-        ax.set_ylabel(f"$u_{{{i + 1}}}$ (N m)")
-    axes[0, 0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncols=3, frameon=False)
-    fig.suptitle(f"{_name(res)}: actuator torques", fontsize=10)
-    axes[-1, 0].set_xlabel("time (s)")
-    return fig
+        return res.u[:, i], f"$u_{{{i + 1}}}$ (N m)"
+
+    return _joint_panels(res, n, "actuator torques", draw, legend_cols=3)
 
 
 def _updates(res: Any, n: int) -> Any:
