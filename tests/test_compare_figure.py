@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
+
 import flexjoint as fj
 from flexjoint.compare import CompareResult, pareto_figure
 
@@ -40,12 +42,14 @@ def test_zoom_panel_shows_the_sweeps_when_the_reference_is_far_below():
     assert lo <= 1e3 * ref["rms_z1_tail"]  # the reference's level stays in view below them
     assert "reference far below" in zoom.get_title()
     assert "higher points cut" not in zoom.get_title()
+    plt.close(fig)
     # a point near the reference takes the other branch: the zoom stays at the reference and
     # the points above it are cut, so the note is not written
     near = _summary("etabtc+relative@m1=0.1", "etabtc", "relative", 7.02e-6, 20_000,
                     group="etabtc+relative", param="m1", value=0.1)
-    zoom = pareto_figure(CompareResult(base, runs=runs, sweeps=[*sweeps, near],
-                                       frontier=frontier)).axes[2]
+    fig = pareto_figure(CompareResult(base, runs=runs, sweeps=[*sweeps, near], frontier=frontier))
+    zoom = fig.axes[2]
     assert "reference far below" not in zoom.get_title()
     assert "higher points cut" in zoom.get_title()
     assert zoom.get_ylim()[1] < min(mrad)
+    plt.close(fig)

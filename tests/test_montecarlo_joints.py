@@ -17,7 +17,14 @@ from flexjoint.cli import main
 from flexjoint.config import config_to_dict
 from flexjoint.errors import ConfigError
 from flexjoint.jobs import ResultStore
-from flexjoint.jobs.montecarlo import default_dists, draw_overrides, montecarlo_job, parse_dist
+from flexjoint.jobs.design import config_leaves
+from flexjoint.jobs.montecarlo import (
+    default_dists,
+    draw_overrides,
+    montecarlo_job,
+    parse_dist,
+    with_default_dists,
+)
 from flexjoint.presets import preset_dict
 from flexjoint.scenario import load_scenario
 from flexjoint.sim.simulate import initial_state
@@ -88,7 +95,16 @@ def test_dist_on_one_entry_draws_what_the_whole_list_draws_for_that_joint():
     job = montecarlo_job(base, {"preset": "two-link-model"}, 2, 1, [one])
     assert [c.name for c in job.columns] == ["plant.K[1]"]
     etabtc = config_to_dict(load_scenario(preset="two-link-etabtc"))
-    assert parse_dist("controller.joints.1.k1=rel:0.1", etabtc).key == "controller.joints.1.k1"
+    assert parse_dist("controller.joints.1.k1=rel:0.1", etabtc).key == "controller.joints[1].k1"
+    # the dotted spelling is the same entry: same key, same stream, same column
+    dotted = parse_dist("plant.K.1=rel:0.2", data)
+    assert dotted == one and draw_overrides(base, [dotted], 3) == draw_overrides(base, [one], 3)
+    # the entry replaces the default whole-list draw (the CLI's --spread), and both given is refused
+    dists = with_default_dists([one], 0.2, config_leaves(data))
+    assert [d.key for d in dists] == ["plant.J", "plant.B", "plant.K[1]"]
+    with pytest.raises(ConfigError) as err:
+        montecarlo_job(base, {"preset": "two-link-model"}, 2, 1, [whole, one])
+    assert "plant.K and its entry plant.K[1] are both drawn" in err.value.message
     with pytest.raises(ConfigError) as err:
         parse_dist("plant.K[2]=rel:0.2", data)
     assert "indices 0 to 1 (counted from 0" in err.value.message

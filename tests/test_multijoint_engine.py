@@ -126,7 +126,14 @@ SINGLE_RULES = sorted(n for n in TRIGGERS if getattr(TRIGGERS[n], "ACTUATORS", 1
                       and TRIGGERS[n].__module__.startswith("flexjoint.triggers."))
 
 
-@pytest.mark.parametrize("rule", SINGLE_RULES)
+#: Rules checked per actuator only by ``make test-long``: each case compiles two engines (about
+#: 20 s each on an empty cache); the composite runs every member kind through the same code, and
+#: each of these rules is checked on one link by test_triggers and test_golden.
+LONG_RULES = {"relative", "send_on_delta", "switching"}
+
+
+@pytest.mark.parametrize("rule", [pytest.param(r, marks=pytest.mark.long) if r in LONG_RULES else r
+                                  for r in SINGLE_RULES])
 def test_every_rule_per_actuator_reproduces_single_link_runs(rule):
     """Each rule kind per actuator (own state, own decision, own saturation limit in its input)."""
     over = {"trigger.kind": rule, "trigger.compare": "applied"} if rule != "periodic" else \

@@ -109,6 +109,18 @@ def test_per_joint_numbers_given_as_one_or_left_out():
     assert cfg.plant.K[5] == 123.0 and cfg.plant.K[:5] == _cfg("ur5-model").plant.K[:5]
 
 
+def test_an_entry_of_plant_links():
+    data = {"plant": {"kind": "independent-links", "links": [{"K": 10.0}, {"K": 20.0, "J": 0.3}]}}
+    got = apply_overrides(data, ["plant.links[1].K=25", "plant.links.0.B=0.7"])
+    want = copy.deepcopy(data)
+    want["plant"]["links"][1]["K"] = 25.0
+    want["plant"]["links"][0]["B"] = 0.7
+    assert got == want and data["plant"]["links"][1]["K"] == 20.0  # the input is not touched
+    with pytest.raises(ConfigError) as err:
+        apply_overrides(data, ["plant.links[2].K=1"])
+    assert err.value.field == "plant.links[2]" and "indices 0 to 1" in err.value.message
+
+
 def test_nested_list_inside_an_entry():
     cfg = _cfg("two-link-model-event", "reference.joints[1].amplitudes.0=0.5")
     base = _cfg("two-link-model-event")

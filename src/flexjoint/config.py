@@ -715,6 +715,8 @@ def _entries(root: dict, node: dict, cls: type | None, path: Sequence[str | int]
     if isinstance(index, int) and index >= len(value):
         one = f" (one table, used for all {n} joints)" if broadcast else ""
         have = n if broadcast else len(value)
+        if n == 0:
+            raise ConfigError(f"{where}[{index}]", f"no such entry: {where} has no entries")
         raise ConfigError(f"{where}[{index}]", f"no such entry: {where} has {have} "
                           f"entries{one}, indices 0 to {n - 1} (counted from 0: joint 1 is {where}[0])")
     node[name] = value
@@ -773,6 +775,17 @@ def _assign(root: dict, node: Any, cls: type | None, path: list[str | int], i: i
     if not isinstance(child, dict):
         raise ConfigError(_path_text(path), f"{_path_text(here)} is {_what(child)}, not a table")
     _assign(root, child, _table_class(here, child, cls), path, i + 1, value, None)
+
+
+def canonical_key(key: str) -> str:
+    """The one spelling of override key ``key``: list entries in brackets (``plant.K.1`` -> ``plant.K[1]``).
+
+    Raises
+    ------
+    ConfigError
+        ``key`` is not an override key.
+    """
+    return _path_text(_parse_key(key))
 
 
 def value_at(data: dict, key: str) -> Any:

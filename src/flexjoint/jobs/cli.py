@@ -37,7 +37,7 @@ from ..scenario import load_scenario
 from ..triggers import TRIGGERS
 from .design import config_leaves
 from .executor import default_workers, execute, make_executor
-from .montecarlo import default_dists, montecarlo_job, parse_dist
+from .montecarlo import montecarlo_job, parse_dist, with_default_dists
 from .store import ResultStore
 from .sweep import sweep_job
 from .tune import tune, write_tune
@@ -161,7 +161,8 @@ def add_cli(subparsers: Any) -> None:
         "--noise-std",
         default=None,
         metavar="S[,S,S,S]",
-        help="measurement noise std of [q, q_dot, q_m, q_m_dot] (one value: all)",
+        help="measurement noise std of [q, q_dot, q_m, q_m_dot] (one value: all; on n joints one value "
+             "or 4 n, one per state)",
     )
     p.add_argument(
         "--x0-spread",
@@ -333,9 +334,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     cfg, source = _scenario(args, extra)
     data = config_to_dict(cfg)
     given = [parse_dist(t, data) for t in args.dist]
-    keys = {d.key for d in given}
-    present = config_leaves(data)  # the default keys the plant has (a robot has no plant.M)
-    dists = [d for d in default_dists(args.spread) if d.key not in keys and d.key in present] + given
+    dists = with_default_dists(given, args.spread, config_leaves(data))
     job = montecarlo_job(cfg, source, args.n, args.seed, dists, x0)
     code, report = _run_job(args, job)
     if report.complete:

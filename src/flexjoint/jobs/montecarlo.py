@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Config, config_to_dict, value_at
+from ..config import Config, canonical_key, config_to_dict, value_at
 from ..errors import ConfigError
 from ..sim.simulate import initial_state
 from .design import (
@@ -57,6 +57,7 @@ __all__ = [
     "Distribution",
     "parse_dist",
     "default_dists",
+    "with_default_dists",
     "draw_overrides",
     "montecarlo_job",
     "DEFAULT_KEYS",
@@ -113,6 +114,8 @@ def _float(text: str, where: str) -> float:
 def parse_dist(text: str, base: dict[str, Any]) -> Distribution:
     """Parse ``KEY=rel:f``, ``KEY=uniform:lo:hi`` or ``KEY=normal:mu:sd``."""
     key, spec = parse_assignment(text, "--dist")
+    if "[" in key or any(p.strip().isdigit() for p in key.split(".")):
+        key = canonical_key(key)  # plant.K.1 and plant.K[1]: one entry, one stream, one column name
     where = f"--dist {key}"
     leaves = _with_entry(config_leaves(base), base, key)
     cur = leaves.get(key)
@@ -152,6 +155,20 @@ def default_dists(spread: float, keys: Sequence[str] = DEFAULT_KEYS) -> list[Dis
     if spread == 0.0:
         return []
     return [Distribution(k, "rel", float(spread)) for k in keys]
+
+
+def with_default_dists(given: Sequence[Distribution], spread: float,
+                       present: dict[str, Any]) -> list[Distribution]:
+    """The draws of a Monte Carlo job: the default ``rel:spread`` ones, then ``given``.
+
+    A default draw is left out when its key is not in the scenario (``present``,
+    e.g. a robot has no ``plant.M``) or when ``given`` draws that key or one of
+    its entries (``plant.K[1]`` replaces the default ``plant.K`` draw).
+    """
+    keys = {d.key for d in given}
+    kept = [d for d in default_dists(spread)
+            if d.key in present and not any(k == d.key or k.startswith(d.key + "[") for k in keys)]
+    return kept + list(given)
 
 
 def _with_entry(leaves: dict[str, Any], data: dict, key: str) -> dict[str, Any]:
@@ -250,6 +267,11 @@ def montecarlo_job(
     keys = [d.key for d in dists]
     if len(set(keys)) != len(keys):
         raise ConfigError("--dist", f"a key has two distributions ({', '.join(keys)})")
+    for k in keys:
+        whole = k.split("[")[0]
+        if whole != k and whole in keys:
+            raise ConfigError("--dist", f"{whole} and its entry {k} are both drawn: draw the whole list "
+                                        "or single entries, not both")
     if x0_spread is not None:
         _state_spread(base, x0_spread)  # a wrong length is bad input, not n error rows
     specs = []

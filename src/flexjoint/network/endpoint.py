@@ -84,17 +84,22 @@ class Endpoint:
         """One datagram, waiting at most ``timeout`` s (0: do not wait); ``None`` if none came."""
         sock = self.sock
         # Waiting in select, not with a socket timeout: CPython waits out a socket timeout with
-        # poll() in whole milliseconds, rounded up, so a 0.3 ms wait lasted 1.1 ms (measured on
-        # this machine: select overshoots by about 0.08 ms), which made every realtime tick at
+        # poll() in whole milliseconds, rounded up, so a 0.3 ms wait lasted 1.17 ms, against
+        # 0.41 ms in select (benchmarks/bench_socket_wait.py), which made every realtime tick at
         # 1 kHz late. The socket itself stays blocking (sends never fail on a full buffer).
-        if timeout is None or timeout > 0.0:
-            ready, _, _ = select.select([sock], [], [], timeout)
-            if not ready:
-                return None
-        try:
-            data, addr = sock.recvfrom(65536, socket.MSG_DONTWAIT)
-        except BlockingIOError:
-            return None
+        end = None if timeout is None else time.monotonic() + timeout
+        while True:
+            if timeout is None or timeout > 0.0:
+                left = None if end is None else max(end - time.monotonic(), 0.0)
+                ready, _, _ = select.select([sock], [], [], left)
+                if not ready:
+                    return None
+            try:
+                data, addr = sock.recvfrom(65536, socket.MSG_DONTWAIT)
+                break
+            except BlockingIOError:  # nothing after all (a spurious wake-up): wait out the rest
+                if timeout is not None and (timeout <= 0.0 or time.monotonic() >= end):
+                    return None
         self.received_bytes += len(data)
         return data, addr
 
