@@ -136,8 +136,8 @@ def computed_torque_eval(p, t, x, yd, xc, mem, at_sample, dxc, diag, u_hat) -> N
         e = theta_d - x[2 * n + i]
         # j_th_r2 + B th_r1 is u_r - K (th_r - q_d) in exact arithmetic (the rotor damping cancels);
         # it is kept as (CT.4) writes it, J theta_r'' + B theta_r': in floating point
-        # (u_r - B th_r1 - ...) + B th_r1 is not u_r - ..., and the shorter form changes the
-        # result in its last bits (in 45 % of 1e5 uniform random operand draws; B th_r1 is one product)
+        # (u_r - B th_r1 - ...) + B th_r1 need not equal u_r - ... (rounding), so the shorter
+        # form could change the last bits of the golden results (tests/test_golden.py)
         u_hat[i] = (tau_d + j_th_r2 + B * th_r1 + p.kp_rotor[i] * e
                     + p.kd_rotor[i] * (th_r1 - x[3 * n + i]))  # (CT.4)
         s_ff += p.w_ur[i] * p.w_ur[i]
