@@ -114,8 +114,7 @@ def _float(text: str, where: str) -> float:
 def parse_dist(text: str, base: dict[str, Any]) -> Distribution:
     """Parse ``KEY=rel:f``, ``KEY=uniform:lo:hi`` or ``KEY=normal:mu:sd``."""
     key, spec = parse_assignment(text, "--dist")
-    if "[" in key or any(p.strip().isdigit() for p in key.split(".")):
-        key = canonical_key(key)  # plant.K.1 and plant.K[1]: one entry, one stream, one column name
+    key = canonical_key(key)  # plant.K.1 and plant.K[1]: one entry, one stream, one column name
     where = f"--dist {key}"
     leaves = _with_entry(config_leaves(base), base, key)
     cur = leaves.get(key)
@@ -172,8 +171,8 @@ def with_default_dists(given: Sequence[Distribution], spread: float,
 
 
 def _with_entry(leaves: dict[str, Any], data: dict, key: str) -> dict[str, Any]:
-    """``leaves`` with the value of ``key`` added when it names a list entry (``plant.K[1]``)."""
-    if key not in leaves and ("[" in key or any(p.isdigit() for p in key.split("."))):
+    """``leaves`` with the value of ``key`` added when it names a list entry (``plant.K[1]``, canonical)."""
+    if key not in leaves and "[" in key:
         try:
             leaves[key] = value_at(data, key)
         except (KeyError, ConfigError):
