@@ -30,6 +30,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
+from .io import atomic_file
 from .triggers.base import CAUSES
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
     "paper_figures",
     "thin",
     "save_figure",
+    "write_figure",
 ]
 
 #: Axis labels of the scalar metrics (``flexjoint.metrics``), for people, with units.
@@ -162,23 +164,41 @@ def _check_types(formats: Sequence[str]) -> tuple[str, ...]:
     return types
 
 
+def write_figure(fig: Figure, path: str | Path, *, dpi: int = _DPI,
+                 bbox_inches: str | None = None) -> Path:
+    """Write ``fig`` to ``path`` atomically and durably; the file type is the suffix.
+
+    The one figure writer of the package (run figures, job figures, the suite's and the
+    network study's): :func:`flexjoint.io.atomic_file` (a reader never sees half a file,
+    an interrupted write leaves the old one). ``dpi`` in dots per inch; ``bbox_inches``
+    as :meth:`matplotlib.figure.Figure.savefig` takes it (``"tight"`` crops to the drawn
+    content). The suffix must be one of :data:`FIGURE_TYPES` (``ValueError`` otherwise).
+    The same figure written twice gives the same bytes (SVG included).
+    """
+    path = Path(path)
+    (ext,) = _check_types((path.suffix[1:],))
+    # the same figure gives the same bytes: no date in the SVG metadata, and its element ids
+    # drawn from a fixed salt instead of a random one
+    rc = {"svg.fonttype": "none", "path.simplify": True, "svg.hashsalt": "flexjoint"}
+    metadata = {"Date": None} if ext == "svg" else None
+    with matplotlib.rc_context(rc), atomic_file(path) as tmp:
+        fig.savefig(tmp, format=ext, dpi=dpi, bbox_inches=bbox_inches, metadata=metadata)
+    return path
+
+
 def save_figure(fig: Figure, folder: str | Path, stem: str,
                 formats: Sequence[str] = ("png", "svg")) -> list[Path]:
     """Write ``fig`` as ``<folder>/<stem>.<ext>`` for each of ``formats``; return the paths.
 
     ``formats`` holds file types of :data:`FIGURE_TYPES`; an unknown one is a ``ValueError``.
+    Each file is written by :func:`write_figure`.
     """
     formats = _check_types(formats)
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    with matplotlib.rc_context({"svg.fonttype": "none", "path.simplify": True}):
-        for ext in formats:
-            p = folder / f"{stem}.{ext}"
-            fig.savefig(p, format=ext, dpi=_DPI)
-            paths.append(p)
-            # the layout is computed once: keep the axes where the first save put them
-            fig.set_layout_engine("none")
+    for ext in formats:
+        paths.append(write_figure(fig, Path(folder) / f"{stem}.{ext}"))
+        # the layout is computed once: keep the axes where the first save put them
+        fig.set_layout_engine("none")
     return paths
 
 

@@ -24,8 +24,7 @@ import numpy as np
 from pandas.api.types import is_bool_dtype, is_numeric_dtype
 
 from ..config import apply_overrides, config_from_dict
-from ..io import atomic_file
-from ..plots import METRIC_LABELS, command_axis, metric_label
+from ..plots import METRIC_LABELS, command_axis, metric_label, write_figure
 from ..plots_multijoint import multijoint_figures
 from ..sim import simulate
 
@@ -52,13 +51,11 @@ def _plt():
 
 
 def _save(fig, path: Path) -> Path:
-    """Save ``fig`` atomically and durably (:func:`flexjoint.io.atomic_file`)."""
+    """Write a job figure (:func:`flexjoint.plots.write_figure`, 120 dpi, cropped) and close it."""
     try:
-        with atomic_file(path) as tmp:
-            fig.savefig(tmp, format=path.suffix[1:], dpi=120, bbox_inches="tight")
+        return write_figure(fig, path, dpi=120, bbox_inches="tight")
     finally:
         _plt().close(fig)
-    return path
 
 
 def sweep_figures(

@@ -17,7 +17,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -113,6 +112,8 @@ def plot_study(rows: dict[str, Any], path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..plots import write_figure
+
     fig, axes = plt.subplots(2, 3, figsize=(15, 8.5), constrained_layout=True)
     colors = dict(zip(RULES, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False))
     panels = (("loss", "network.loss", 100.0), ("delay", "network.delay", 1e3))
@@ -147,13 +148,10 @@ def plot_study(rows: dict[str, Any], path: str | Path) -> Path:
     axes[0, 2].legend(fontsize=8, loc="center right")
     fig.suptitle("The controller-actuator channel and each trigger rule, preset paper-tuned-v1 "
                  "(x: k of n channel seeds diverged; at the top: all of them)")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, path)  # atomic
-    plt.close(fig)
-    return path
+    try:
+        return write_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> int:
