@@ -185,3 +185,57 @@ def test_best_stays_inside_the_param_box_when_the_start_is_outside_and_better(tm
     assert run.returncode == 0, run.stderr
     kp = tomllib.loads((out / "best.toml").read_text())["controller"]["kp"]
     assert 0.1 <= kp <= 0.2
+
+
+def test_suite_penalty_counts_the_plants_that_miss_and_their_shortfall():
+    from flexjoint.jobs.tune import suite_penalised
+
+    good = row(rms_z1=0.01, max_abs_z1_tail=0.005, updates=100, max_abs_u=1.0)
+    far = row(rms_z1=0.1, max_abs_z1_tail=0.005, updates=100, max_abs_u=1.0)     # rms 2x: capped at 1
+    near = row(rms_z1=0.01, max_abs_z1_tail=0.025, updates=100, max_abs_u=1.0)   # tail 25 % over
+    sat = row(rms_z1=0.01, max_abs_z1_tail=0.005, updates=100, max_abs_u=2.2)    # 10 % over its u_max
+    gone = row(status="diverged", t_end=0.1)
+    out = suite_penalised([good, far, near, sat, gone], [2.0] * 5)
+    assert out["n_meets"] == 1 and out["n_diverged"] == 1 and not out["feasible"]
+    assert out["F"] == pytest.approx(4 + (0 + 1 + 0.25 + 0.1 + 1) / 5)
+    assert suite_penalised([good], [2.0])["F"] == 0.0
+    assert suite_penalised([good], [0.5])["n_meets"] == 0  # each plant's own u_max
+
+
+def test_suite_tuning_runs_each_candidate_on_the_same_suite_plants():
+    from flexjoint.suite import meets_targets, random_plants
+
+    base = fj.load_preset("pd-v1", ["sim.t_end=0.5"])
+    with LocalExecutor(1) as ex:
+        r = tune(base, ["controller.kp=2:40"], ex, budget=10, popsize=5, seed=3, progress=False,
+                 suite_plants=3, suite_seed=4)
+    assert r.settings["objective"] == "suite_misses" and r.settings["suite_plants"] == 3
+    assert r.n_simulations == 3 * int((~r.history["cached"]).sum())
+    best = r.best_eval
+    meets, rms = 0, []
+    for sp in random_plants(3, 4):  # what flexjoint suite runs: the plant, its u_max, the paper's y_d
+        c = base.replace(plant=sp.plant, reference=fj.SumOfSines(amplitudes=(0.5, 0.5), omegas=(1.0, 0.5)),
+                         saturation=base.saturation.__class__(kind=base.saturation.kind, u_max=sp.u_max))
+        res = fj.simulate(c.with_overrides({"controller.kp": best["controller.kp"]}))
+        meets += meets_targets({"status": res.status, **res.metrics}, sp.u_max)
+        rms.append(res.metrics["rms_z1"])
+    assert best["n_meets"] == meets and best["rms_z1"] == pytest.approx(np.mean(rms), rel=0, abs=1e-15)
+    assert best["F"] <= r.start_eval["F"]
+    with LocalExecutor(1) as ex:
+        for kwargs, field in (({"robust": 2}, "--suite-plants"),
+                              ({"constraints": ["rms_z1<=0.1"]}, "--constraint"),
+                              ({"suite_plants": -1}, "--suite-plants")):
+            kwargs = {"suite_plants": 2, **kwargs}
+            with pytest.raises(ConfigError) as ei:
+                tune(base, ["controller.kp=2:40"], ex, budget=10, popsize=5, progress=False, **kwargs)
+            assert ei.value.field == field
+        with pytest.raises(ConfigError) as ei:
+            tune(base, ["plant.K=1:3"], ex, budget=10, popsize=5, progress=False, suite_plants=2)
+        assert ei.value.field == "plant.K"
+
+
+def test_cli_refuses_an_objective_with_suite_plants(tmp_path, capsys):
+    code = main(["tune", "--preset", "pd-v1", "--param", "controller.kp=2:40", "--suite-plants", "2",
+                 "--objective", "updates", "--seed", "0", "--out", str(tmp_path / "t")])
+    assert code == 2 and "--objective" in capsys.readouterr().err
+    assert not (tmp_path / "t").exists()

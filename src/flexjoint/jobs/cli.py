@@ -191,7 +191,7 @@ def add_cli(subparsers: Any) -> None:
     )
     p.add_argument(
         "--objective",
-        default="rms_z1",
+        default=None,
         metavar="METRIC",
         help="metric to minimise: updates, rms_z1, ... (default rms_z1)",
     )
@@ -222,6 +222,21 @@ def add_cli(subparsers: Any) -> None:
         default=0.2,
         metavar="F",
         help="relative half-width of the robust K, J, B, M draws (default 0.2)",
+    )
+    p.add_argument(
+        "--suite-plants",
+        type=int,
+        default=0,
+        metavar="N",
+        help="tune one parameter set over N random plants of the suite (fjr-suite-v1): "
+        "minimise the number of plants missing the suite's targets (default 0: off)",
+    )
+    p.add_argument(
+        "--suite-seed",
+        type=int,
+        default=1,
+        metavar="S",
+        help="seed of those plants (default 1; the suite report's plants are seed 0)",
     )
     p.add_argument(
         "--popsize",
@@ -356,6 +371,14 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     return code
 
 
+def _objective(args: argparse.Namespace) -> str:
+    """``--objective``, default rms_z1; refused with ``--suite-plants`` (which sets its own)."""
+    if args.suite_plants and args.objective is not None:
+        raise ConfigError("--objective", "does not apply with --suite-plants (it minimises the plants "
+                                         "missing the suite's targets)")
+    return args.objective or "rms_z1"
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     cfg, _ = _scenario(args)
     out = check_out_dir(args.out, kind="tune")
@@ -366,7 +389,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                 cfg,
                 args.param,
                 ex,
-                objective=args.objective,
+                objective=_objective(args),
                 constraints=args.constraint,
                 budget=args.budget,
                 robust=args.robust,
@@ -375,6 +398,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                 popsize=args.popsize,
                 batch_size=args.batch_size,
                 progress=not args.no_progress,
+                suite_plants=args.suite_plants,
+                suite_seed=args.suite_seed,
             )
         except RuntimeError as exc:  # a worker was lost: not bad input
             raise CLIError("tune", str(exc)) from None
@@ -389,6 +414,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     def show(row: dict[str, Any]) -> str:
         vals = ", ".join(f"{k}={row[k]:.6g}" for k in keys)
+        if "n_meets" in row:
+            return (f"{vals}: F={row['F']:.6g} ({row['n_meets']} of {row['n_draws']} plants meet the "
+                    f"suite's targets, {row['n_diverged']} diverged)")
         return (
             f"{vals}: F={row['F']:.6g} ({row['status']}, feasible {row['feasible']}, "
             f"rms_z1 {row['rms_z1']:.4g} rad, updates {row['updates']:.6g})"
@@ -399,7 +427,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     print(f"best   {show(b)}")
     print(f"wrote {out / 'best.toml'} (run it: flexjoint simulate {out / 'best.toml'} --out DIR)")
     if not b["feasible"]:
-        print("no feasible configuration was found; best.toml is the least infeasible")
+        if "n_meets" in b:
+            print(f"no parameter set met the targets on all {b['n_draws']} plants; best.toml misses "
+                  "on the fewest")
+        else:
+            print("no feasible configuration was found; best.toml is the least infeasible")
         return 1
     return 0
 

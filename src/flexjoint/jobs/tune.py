@@ -31,6 +31,16 @@ keys are tuned; draw ``j`` has seed ``run_seed(seed, j)``, common to all
 candidates); the objective is the mean over the draws, each constraint must
 hold on the worst draw, and any diverged draw makes the candidate diverged.
 
+Tuning over the plant suite (``--suite-plants N``, the ``none`` design of the "your robot"
+study: one parameter set for the whole class): every candidate runs on the same ``N`` random
+plants of the suite's family (:func:`flexjoint.suite.random_plants` with ``--suite-seed``, by
+default 1, so that the suite report's plants, seed 0, are not the ones tuned on), each with its
+own ``u_max`` and the suite's reference. The value minimised is then the number of plants that
+miss the suite's targets (:func:`flexjoint.suite.meets_targets`) plus the mean shortfall of the
+runs (0 for a plant that meets them, 1 for one that diverged, else the sum of its relative
+target violations capped at 1), a tie-breaker that rewards coming closer; ``--objective``,
+``--constraint`` and ``--robust`` do not apply.
+
 The budget counts candidate evaluations of the search: a population of
 ``P`` (default ``max(5, min(15 d, budget // 5))`` for ``d`` parameters) and
 ``budget // P - 1`` generations. The start (the base config's values) is
@@ -40,6 +50,7 @@ lies inside the bounds.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from collections.abc import Sequence
@@ -191,6 +202,48 @@ def penalised(
     return out
 
 
+SUITE_OBJECTIVE = "suite_misses"
+
+
+def suite_penalised(rows: Sequence[dict[str, Any]], u_maxes: Sequence[float]) -> dict[str, Any]:
+    """Aggregate one candidate's runs on the suite plants (see the module docstring).
+
+    ``F`` = plants missing the targets + mean shortfall; also ``n_meets``,
+    ``n_diverged``, ``status`` ("ok", or "error" when a run raised), ``feasible``
+    (every plant meets the targets) and the mean of every metric over the runs
+    that produced it.
+    """
+    from ..suite import TARGETS, meets_targets  # the suite module imports the jobs machinery lazily
+
+    out: dict[str, Any] = {"n_draws": len(rows)}
+    for m in METRIC_NAMES:
+        vals = [r[m] for r in rows if r[m] is not None and math.isfinite(r[m])]
+        out[m] = float(np.mean(vals)) if vals else math.nan
+    errors = [r["error"] for r in rows if r["status"] == "error"]
+    out["error"] = errors[0] if errors else None
+    out["n_diverged"] = sum(r["status"] == "diverged" for r in rows)
+    t_ends = [r["t_end"] for r in rows if r["t_end"] is not None]
+    out["t_end_min"] = float(min(t_ends)) if t_ends else math.nan
+    meets, shortfall = 0, 0.0
+    for r, u_max in zip(rows, u_maxes, strict=True):
+        if meets_targets(r, u_max):
+            meets += 1
+            continue
+        if r["status"] != "ok":
+            shortfall += 1.0
+            continue
+        bounds = {**TARGETS, "max_abs_u": u_max}
+        v = sum(Constraint(k, "<=", b).violation(r[k]) for k, b in bounds.items())
+        shortfall += min(1.0, v)
+    out["n_meets"] = meets
+    out["objective"] = len(rows) - meets
+    out["violation"] = shortfall / max(1, len(rows))
+    out["status"] = "error" if errors else "ok"
+    out["feasible"] = meets == len(rows)
+    out["F"] = PENALTY_ERROR if errors else (len(rows) - meets) + out["violation"]
+    return out
+
+
 @dataclass
 class TuneResult:
     """The outcome of :func:`tune`.
@@ -226,7 +279,8 @@ class _Evaluator:
     """Evaluates candidate vectors through an executor, with a cache and a history."""
 
     def __init__(
-        self, base: Config, params, objective, constraints, draws, executor, batch_size, bar
+        self, base: Config, params, objective, constraints, draws, executor, batch_size, bar,
+        u_maxes: Sequence[float] | None = None,
     ) -> None:
         self.base = base
         self.base_dict = config_to_dict(base)
@@ -234,6 +288,7 @@ class _Evaluator:
         self.objective = objective
         self.constraints = constraints
         self.draws = draws  # list of (seed, overrides) or [None] for the nominal run
+        self.u_maxes = u_maxes  # suite tuning: each draw's actuator limit (N m); else None
         self.executor = executor
         self.batch_size = batch_size
         self.bar = bar
@@ -277,6 +332,9 @@ class _Evaluator:
         nd = len(self.draws)
         for ci, k in enumerate(new):
             rows = [rows_by_id[ci * nd + j] for j in range(nd)]
+            if self.u_maxes is not None:
+                self.cache[k] = suite_penalised(rows, self.u_maxes)
+                continue
             self.cache[k] = penalised(
                 rows,
                 self.objective,
@@ -304,8 +362,21 @@ class _Evaluator:
         return out
 
 
-def _check_settings(objective: str, seed: int, budget: int, robust: int) -> None:
-    """Step 1: the scalar settings (one-line errors naming the flag)."""
+def _check_settings(objective: str, seed: int, budget: int, robust: int, suite: tuple[int, int, int]) -> None:
+    """Step 1: the scalar settings (one-line errors naming the flag).
+
+    ``suite`` is ``(suite_plants, suite_seed, number of constraints)``.
+    """
+    n_suite, suite_seed, n_cons = suite
+    if isinstance(n_suite, bool) or not isinstance(n_suite, int) or n_suite < 0:
+        raise ConfigError("--suite-plants", f"must be an integer >= 0 (got {n_suite!r})")
+    if isinstance(suite_seed, bool) or not isinstance(suite_seed, int) or suite_seed < 0:
+        raise ConfigError("--suite-seed", f"must be an integer >= 0 (got {suite_seed!r})")
+    if n_suite and robust:
+        raise ConfigError("--suite-plants", "and --robust exclude each other (both choose the plants)")
+    if n_suite and n_cons:
+        raise ConfigError("--constraint", "does not apply with --suite-plants (the suite's targets are "
+                                          "the constraints)")
     if objective not in OBJECTIVES:
         raise ConfigError(
             "--objective", f"must be one of {', '.join(OBJECTIVES)} (got {objective!r})"
@@ -316,9 +387,9 @@ def _check_settings(objective: str, seed: int, budget: int, robust: int) -> None
         raise ConfigError("--budget", f"must be an integer >= 10 (got {budget!r})")
     if isinstance(robust, bool) or not isinstance(robust, int) or robust < 0:
         raise ConfigError("--robust", f"must be an integer >= 0 (got {robust!r})")
-    check_design_size(budget * max(1, robust), "--budget",
-                      f"--budget {budget} x --robust {max(1, robust)} simulations",
-                      "use a smaller --budget or --robust")
+    per = max(1, robust, n_suite)
+    check_design_size(budget * per, "--budget", f"--budget {budget} x {per} plants simulations",
+                      "use a smaller --budget, --robust or --suite-plants")
 
 
 def _parse_bounds(data: dict[str, Any], params: Sequence[str]) -> list[ParamSpec]:
@@ -364,6 +435,30 @@ def _robust_draws(base: Config, keys: Sequence[str], robust: int, spread: float,
         s = run_seed(seed, j)
         draws.append((s, draw_overrides(base, dists, s)))
     return draws
+
+
+def _suite_draws(base: Config, n: int, suite_seed: int) -> tuple[list[Any], list[float]]:
+    """Step 4 of suite tuning: ``n`` random suite plants as draws, and their ``u_max`` (N m).
+
+    Each draw replaces the base's plant, its actuator limit and its reference by the suite
+    plant's (:func:`flexjoint.suite.random_plants`; the suite's sum of sines scaled by the
+    plant's ``reference_scale``), the same way ``flexjoint suite`` runs a design on it.
+    """
+    from ..reference import SumOfSines
+    from ..suite import random_plants
+
+    if base.n_joints != 1:
+        raise ConfigError("--suite-plants", "tunes single-link scenarios (the suite's plants); "
+                                            f"this one has {base.n_joints} joints")
+    draws, u_maxes = [], []
+    for j, sp in enumerate(random_plants(n, suite_seed)):
+        ref = SumOfSines(amplitudes=(0.5 * sp.reference_scale,) * 2, omegas=(1.0, 0.5))
+        cfg = base.replace(plant=sp.plant, reference=ref,
+                           saturation=dataclasses.replace(base.saturation, u_max=sp.u_max))
+        d = config_to_dict(cfg)
+        draws.append((run_seed(suite_seed, j), {k: d[k] for k in ("plant", "saturation", "reference")}))
+        u_maxes.append(sp.u_max)
+    return draws, u_maxes
 
 
 def _search(ev: _Evaluator, start: np.ndarray, specs_p: Sequence[ParamSpec], pop: int,
@@ -434,6 +529,8 @@ def tune(
     popsize: int | None = None,
     batch_size: int | None = None,
     progress: bool = True,
+    suite_plants: int = 0,
+    suite_seed: int = 1,
 ) -> TuneResult:
     """Search ``params`` (``KEY=lo:hi``) for the smallest penalised objective.
 
@@ -464,18 +561,32 @@ def tune(
         Runs per executor task.
     progress : bool
         Show a tqdm bar (evaluations, best value).
+    suite_plants : int
+        Tune over this many random plants of the suite (0: off); the value minimised is
+        then the number of plants missing the suite's targets plus the mean shortfall
+        (module docstring), and ``objective`` is not used.
+    suite_seed : int
+        Seed of those plants (>= 0; the suite report uses seed 0).
     """
-    _check_settings(objective, seed, budget, robust)
+    _check_settings(objective, seed, budget, robust, (suite_plants, suite_seed, len(constraints)))
     data = config_to_dict(base)
     specs_p = _parse_bounds(data, params)
     keys = [p.key for p in specs_p]
     cons = [parse_constraint(c) for c in constraints]
     pop, gens = _population(len(specs_p), budget, popsize)
-    draws = _robust_draws(base, keys, robust, spread, seed)
+    u_maxes = None
+    if suite_plants:
+        bad = [k for k in keys if k.split(".")[0] in ("plant", "saturation", "reference")]
+        if bad:
+            raise ConfigError(bad[0], "cannot be tuned with --suite-plants (each suite plant sets it)")
+        draws, u_maxes = _suite_draws(base, suite_plants, suite_seed)
+        objective = SUITE_OBJECTIVE
+    else:
+        draws = _robust_draws(base, keys, robust, spread, seed)
     leaves = config_leaves(data)
     start = np.array([float(leaves[k]) for k in keys])
     bar = tqdm(total=1 + pop * (gens + 1), unit="eval", desc="tune", disable=not progress)
-    ev = _Evaluator(base, specs_p, objective, cons, draws, executor, batch_size, bar)
+    ev = _Evaluator(base, specs_p, objective, cons, draws, executor, batch_size, bar, u_maxes)
     try:
         res, inside = _search(ev, start, specs_p, pop, gens, seed)
     finally:
@@ -489,6 +600,7 @@ def tune(
         f"flexjoint tune of {base.name}: minimise {objective}"
         + (f" subject to {', '.join(str(c) for c in cons)}" if cons else "")
         + (f", robust over {robust} draws (+-{spread:g})" if robust else "")
+        + (f" over {suite_plants} random suite plants (seed {suite_seed})" if suite_plants else "")
         + f", seed {seed}, {len(ev.history)} evaluations"
     )
     best_cfg = base.with_overrides(best).replace(name=f"{base.name}-tuned", description=desc)
@@ -501,6 +613,8 @@ def tune(
         "generations": gens,
         "robust": robust,
         "spread": spread,
+        "suite_plants": suite_plants,
+        "suite_seed": suite_seed,
         "seed": seed,
         "penalties": {
             "constraint": PENALTY_CONSTRAINT,
