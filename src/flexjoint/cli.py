@@ -294,10 +294,12 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 def _add_robot(subparsers: Any) -> None:
     """``design`` and ``suite``: your plant (flexjoint.robot_design, flexjoint.suite, docs/robot.md)."""
+    from .joint_design import add_cli_dispatch as add_joint_design
     from .robot_design import add_cli as add_design
     from .suite import add_cli as add_suite
 
     add_design(subparsers)
+    add_joint_design(subparsers)  # design on a robot of several joints: per joint (docs/multijoint.md)
     add_suite(subparsers)
 
 

@@ -24,6 +24,17 @@ measured question, see docs/multijoint.md).
 
 Names: controller states and diagnostics ``j1.<name>``, ``j2.<name>``, ...
 
+Operating point (optional, ``q0``, ``theta0``, ``u0``: one value per joint,
+rad, rad and N m; not in the paper). Joint ``i``'s law then runs in
+coordinates about it: it sees ``q_i - q0_i``, ``theta_i - theta0_i`` and
+``y_d,i - q0_i`` (velocities unchanged), and ``u_hat_i`` is ``u0_i`` plus
+its output. Shifting ``q`` and ``theta`` by the same angle leaves the spring
+``K (theta - q)`` unchanged; shifting ``theta`` by ``q0 + tau0/K`` and adding
+``u0 = tau0`` hands the law a plant whose static torque ``tau0`` (gravity at
+the operating point) is already balanced. The per-joint design
+(:mod:`flexjoint.joint_design`) sets them from the robot's inverse dynamics.
+Left out (the default), every law runs on the plant's own coordinates.
+
 The plant a model-based single-joint law sees (``record(plant)``): joint
 ``i``'s single-link model ``plant.joint_plant(i)`` when the plant kind provides
 one (a :class:`~flexjoint.plant.PlantParams`; the independent-links plant
@@ -41,14 +52,18 @@ import numpy as np
 from numba import njit
 
 from ..composite import broadcast_tables, member_tables
-from ..errors import ConfigError
+from ..errors import ConfigError, check_finite
 from ..plant import PlantParams
 from ..records import make_record
+from ..reference import N_DERIV
 from ..registry import CONTROLLERS, ctrl_eval, ctrl_init
 from .base import ControllerBase
 from .etabtc import ETABTC
 
-__all__ = ["Decentralised", "joint_plant"]
+__all__ = ["Decentralised", "joint_plant", "OPERATING_POINT"]
+
+#: The operating-point fields (module docstring): link angle (rad), rotor angle (rad), torque (N m).
+OPERATING_POINT = ("q0", "theta0", "u0")
 
 
 def joint_plant(plant: Any, i: int) -> PlantParams:
@@ -80,11 +95,34 @@ class Decentralised(ControllerBase):
     SUB_KINDS: ClassVar[dict[str, Any]] = {"joints": CONTROLLERS}
 
     joints: tuple[Any, ...] = field(default_factory=lambda: (ETABTC(),))
+    q0: tuple[float, ...] = ()
+    theta0: tuple[float, ...] = ()
+    u0: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         joints = member_tables(self.joints, "controller.joints", "single-joint controller", "joints",
                                _check_joint)
         object.__setattr__(self, "joints", joints)
+        for name in OPERATING_POINT:
+            v = getattr(self, name)
+            if not isinstance(v, tuple | list):
+                raise ConfigError(f"controller.{name}",
+                                  f"must be a list of numbers, one per joint (got {v!r})")
+            object.__setattr__(self, name, tuple(check_finite(f"controller.{name}[{i}]", x)
+                                                 for i, x in enumerate(v)))
+        if len(joints) > 1:
+            self._check_operating_point(len(joints))
+
+    def _check_operating_point(self, n: int) -> None:
+        for name in OPERATING_POINT:
+            k = len(getattr(self, name))
+            if k not in (0, n):
+                raise ConfigError(f"controller.{name}", f"needs {n} values, one per joint (got {k})")
+
+    @property
+    def shifted(self) -> bool:
+        """Whether an operating point is given (module docstring)."""
+        return any(len(getattr(self, name)) for name in OPERATING_POINT)
 
     # ---- sizes -------------------------------------------------------------
     @property
@@ -95,6 +133,7 @@ class Decentralised(ControllerBase):
     def broadcast(self, n: int) -> Decentralised:
         """This composite for a plant of ``n`` joints (one table is used for all)."""
         joints = broadcast_tables(self.joints, n, "controller.joints", "joint")
+        self._check_operating_point(n)
         return self if joints is self.joints else replace(self, joints=joints)
 
     def _diag_width(self, c: Any) -> int:
@@ -128,9 +167,15 @@ class Decentralised(ControllerBase):
             raise ConfigError("controller.joints", "the joints' records differ in layout (an optional "
                               "field, such as a nominal model, given for some joints only); give every "
                               "joint the same fields")
+        n = len(recs)
+        op = {name: np.array(getattr(self, name) or (0.0,) * n, dtype=float) for name in OPERATING_POINT}
         return make_record(
             self,
             joints=recs,
+            shifted=self.shifted,
+            xbuf=np.zeros(4),
+            ybuf=np.zeros(N_DERIV),
+            **op,
             xc_off=_offsets([c.n_states for c in self.joints]),
             mem_off=_offsets([max(c.n_mem, 1) for c in self.joints]),
             diag_off=_offsets([self._diag_width(c) for c in self.joints]),
@@ -166,9 +211,29 @@ def decentralised_eval(p, t, x, yd, xc, mem, at_sample, dxc, diag, u_hat) -> Non
     n = u_hat.shape[0]
     xo, mo, do = p.xc_off, p.mem_off, p.diag_off
     for i in range(n):
+        if p.shifted:  # joint i's law about its operating point (module docstring)
+            xi, ydi = _shifted(p, i, x, yd)
+            u_hat[i] = p.u0[i] + ctrl_eval(p.joints[i], t, xi, ydi, xc[xo[i]:xo[i + 1]], mem[mo[i]:mo[i + 1]],
+                                           at_sample, dxc[xo[i]:xo[i + 1]], diag[do[i]:do[i + 1]])
+            continue
         # joint i's measurement [q_i, q_i', theta_i, theta_i'] is the strided view x[i::n]
         u_hat[i] = ctrl_eval(p.joints[i], t, x[i::n], yd[i], xc[xo[i]:xo[i + 1]], mem[mo[i]:mo[i + 1]],
                              at_sample, dxc[xo[i]:xo[i + 1]], diag[do[i]:do[i + 1]])
+
+
+@njit(cache=True)
+def _shifted(p, i, x, yd):
+    """Joint ``i``'s measurement and reference row about its operating point, in the record's buffers."""
+    n = yd.shape[0]
+    xb, yb = p.xbuf, p.ybuf
+    xb[0] = x[i] - p.q0[i]
+    xb[1] = x[n + i]
+    xb[2] = x[2 * n + i] - p.theta0[i]
+    xb[3] = x[3 * n + i]
+    for k in range(yd.shape[1]):
+        yb[k] = yd[i, k]
+    yb[0] -= p.q0[i]
+    return xb, yb[:yd.shape[1]]
 
 
 @njit(cache=True)
@@ -177,6 +242,10 @@ def decentralised_init(p, t, x, yd, xc, mem) -> None:
     n = yd.shape[0]
     xo, mo = p.xc_off, p.mem_off
     for i in range(n):
+        if p.shifted:
+            xi, ydi = _shifted(p, i, x, yd)
+            ctrl_init(p.joints[i], t, xi, ydi, xc[xo[i]:xo[i + 1]], mem[mo[i]:mo[i + 1]])
+            continue
         ctrl_init(p.joints[i], t, x[i::n], yd[i], xc[xo[i]:xo[i + 1]], mem[mo[i]:mo[i + 1]])
 
 
