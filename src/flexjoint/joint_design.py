@@ -157,7 +157,7 @@ def _sines(cfg: Config) -> tuple[SumOfSines, ...]:
     ref = cfg.reference
     if not isinstance(ref, PerJoint):
         raise ConfigError("reference.kind",
-                          f"the per-joint design needs kind = 'per-joint' (got {ref.kind!r})")
+                          f"the per-joint design needs kind = 'per-joint' (got {ref.NAME!r})")
     for i, r in enumerate(ref.joints):
         if not isinstance(r, SumOfSines):
             raise ConfigError(f"reference.joints[{i}].kind",
