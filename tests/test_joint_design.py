@@ -41,12 +41,15 @@ def _hand_two_link(cfg):
     q1, q2 = (_sines(r, t) for r in cfg.reference.joints)
     m11 = p.i1 + p.i2 + p.m1 * p.lc1**2 + p.m2 * (p.l1**2 + p.lc2**2 + 2 * p.l1 * p.lc2 * np.cos(q2))
     m22 = np.full_like(t, p.i2 + p.m2 * p.lc2**2)
+    m12 = p.i2 + p.m2 * (p.lc2**2 + p.l1 * p.lc2 * np.cos(q2))
+    det = m11 * m22 - m12**2
 
     def grav(a, b):
         g2 = p.m2 * p.lc2 * p.g * np.cos(a + b)
         return (p.m1 * p.lc1 + p.m2 * p.l1) * p.g * np.cos(a) + g2, g2
 
-    return (m11, m22), grav(q1, q2), grav(*(r.offset for r in cfg.reference.joints))
+    # 1/(M^-1)_jj by the 2x2 inverse: det/M_22 and det/M_11
+    return (m11, m22, det / m22, det / m11), grav(q1, q2), grav(*(r.offset for r in cfg.reference.joints))
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +60,10 @@ def two_link():
 
 def test_joint_scales_match_the_closed_form(two_link):
     cfg, (_, jd) = two_link
-    (m11, m22), (g1, g2), (t1, t2) = _hand_two_link(cfg)
+    (m11, m22, a1, a2), (g1, g2), (t1, t2) = _hand_two_link(cfg)
     s1, s2 = jd.scales
+    assert (s1.apparent, s1.apparent_min) == pytest.approx((a1.max(), a1.min()), rel=1e-10)
+    assert (s2.apparent, s2.apparent_min) == pytest.approx((a2.max(), a2.min()), rel=1e-10)
     assert s1.inertia == pytest.approx(m11.max(), rel=1e-12)
     assert s1.inertia_min == pytest.approx(m11.min(), rel=1e-12)
     assert s2.inertia == pytest.approx(m22.max(), rel=1e-12)
@@ -113,6 +118,18 @@ def test_design_is_deterministic(two_link):
     assert dumps_config(again) == dumps_config(designed)
 
 
+def test_free_inertia_gives_the_equivalent_the_smallest_apparent_inertia(two_link):
+    cfg, (_, jd) = two_link
+    _, jf = design_joints(cfg, "exact", inertia="free")
+    assert jf.scales == jd.scales
+    for j, s in enumerate(jf.scales):
+        eq = equivalent_scenario(cfg, j, s, "free")
+        assert eq.plant.M == s.apparent_min
+        assert jf.rules[j].loops.gains == design(eq, "exact")[1].loops.gains
+    with pytest.raises(ConfigError, match="--inertia"):
+        design_joints(cfg, inertia="loose")
+
+
 def test_design_refuses_what_it_cannot_design():
     cfg = load_preset("two-link-pd-gravity-p2p")
     with pytest.raises(ConfigError, match=r"reference\.joints\[0\]\.kind"):
@@ -134,7 +151,7 @@ def test_operating_point_is_checked():
 def test_designed_loop_starts_on_the_static_torque(two_link):
     """Started on the reference's exact state, each law's errors are 0: its first command is u0 = g(q0)."""
     cfg, (designed, jd) = two_link
-    (_, _), (_, _), tau0 = _hand_two_link(cfg)
+    _, _, tau0 = _hand_two_link(cfg)
     res = simulate(designed.replace(sim=replace(designed.sim, t_end=0.01)))
     assert res.u_hat[0] == pytest.approx(tau0, rel=1e-9)
 

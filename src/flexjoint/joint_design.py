@@ -8,10 +8,13 @@ docs/robot.md) chooses for a *single-link equivalent* of that joint, built from
 the robot's own time scales along the scenario's reference (docs/multijoint.md,
 "The per-joint design rule"):
 
-* link inertia ``M L^2``: the largest diagonal entry ``M_jj(q_d(t))`` of the
-  mass matrix along the reference (``M = max M_jj``, ``L = 1``). The largest
-  inertia is the slowest spring mode ``sqrt(K_j / M_jj)``, the one the loop
-  rates must stay clear of;
+* link inertia ``M L^2`` (``L = 1``), by ``inertia``: ``"held"`` (default)
+  the largest diagonal entry ``M_jj(q_d(t))`` of the mass matrix along the
+  reference, the inertia joint ``j``'s spring moves when the other links are
+  held, and the slowest spring mode ``sqrt(K_j / M_jj)``; ``"free"`` the
+  smallest ``1 / (M^-1)_jj``, the inertia it moves when the other links are
+  free (on the two-link arm 8x smaller for joint 2: the links are strongly
+  coupled);
 * gravity ``M g L``: the largest ``|g_j(q_d(t))|`` along the reference (the
   gravity torque bound, N m), as ``g = max |g_j| / max M_jj``; the rule's
   linearisation then carries a gravity stiffness of that size;
@@ -58,7 +61,7 @@ from .saturation import Saturation
 from .triggers.actuators import PerActuator
 
 __all__ = ["JointScales", "JointDesign", "joint_scales", "equivalent_scenario", "torque_rescaled",
-           "design_joints", "N_POINTS"]
+           "design_joints", "N_POINTS", "INERTIAS"]
 
 #: Points of the grid over ``[0, t_end]`` on which the reference's time scales are taken.
 #: 2001 points (10 ms at 20 s) resolve the peaks of sines of a few rad/s to about 1e-4 relative.
@@ -73,6 +76,9 @@ class JointScales:
     ----------
     inertia, inertia_min : float
         Largest and smallest ``M_jj(q_d(t))``, kg m^2.
+    apparent, apparent_min : float
+        Largest and smallest ``1 / (M^-1)_jj(q_d(t))``, kg m^2: the inertia joint
+        ``j``'s spring moves when the other links are free (``M_jj`` when they are held).
     gravity : float
         Largest ``|g_j(q_d(t))|``, N m.
     q0, tau0 : float
@@ -91,6 +97,8 @@ class JointScales:
 
     inertia: float
     inertia_min: float
+    apparent: float
+    apparent_min: float
     gravity: float
     q0: float
     tau0: float
@@ -203,11 +211,12 @@ def joint_scales(cfg: Config, n_points: int = N_POINTS) -> tuple[JointScales, ..
     derivs = np.ascontiguousarray(d[:, :, :5].transpose(0, 2, 1))
     states, u = np.zeros((n_points, 4 * n)), np.zeros((n_points, n))
     flat_inputs(r, derivs, states, u)
-    mdiag, grav = np.zeros((n_points, n)), np.zeros((n_points, n))
+    mdiag, grav, mapp = np.zeros((n_points, n)), np.zeros((n_points, n)), np.zeros((n_points, n))
     mass, bias, v0 = np.zeros((n, n)), np.zeros(n), np.zeros(n)
     for k in range(n_points):
         rigid_terms(r, np.ascontiguousarray(d[k, :, 0]), v0, mass, bias)  # bias at q' = 0: g(q)
         mdiag[k] = np.diag(mass)
+        mapp[k] = 1.0 / np.diag(np.linalg.inv(mass))
         grav[k] = bias
     q0 = np.array([r_j.offset for r_j in cfg.reference.joints])
     rigid_terms(r, q0, v0, mass, bias)
@@ -216,6 +225,7 @@ def joint_scales(cfg: Config, n_points: int = N_POINTS) -> tuple[JointScales, ..
         raise ConfigError("plant", "the exact inverse dynamics along the reference is not finite")
     return tuple(
         JointScales(inertia=float(mdiag[:, j].max()), inertia_min=float(mdiag[:, j].min()),
+                    apparent=float(mapp[:, j].max()), apparent_min=float(mapp[:, j].min()),
                     gravity=float(np.abs(grav[:, j]).max()), q0=float(q0[j]), tau0=float(tau0[j]),
                     peak_torque=float(np.abs(u[:, j]).max()),
                     peak_law_torque=float(np.abs(u[:, j] - tau0[j]).max()),
@@ -224,7 +234,12 @@ def joint_scales(cfg: Config, n_points: int = N_POINTS) -> tuple[JointScales, ..
         for j in range(n))
 
 
-def equivalent_scenario(cfg: Config, j: int, s: JointScales) -> Config:
+#: Which inertia the equivalent link gets (:class:`JointScales`): ``"held"`` the largest ``M_jj``,
+#: ``"free"`` the smallest ``1 / (M^-1)_jj``.
+INERTIAS = ("held", "free")
+
+
+def equivalent_scenario(cfg: Config, j: int, s: JointScales, inertia: str = "held") -> Config:
     """Joint ``j``'s single-link equivalent (module docstring): the scenario the single-link rule sees.
 
     Plant ``M = max M_jj``, ``L = 1``, ``g = max |g_j| / M``, the joint's
@@ -237,7 +252,9 @@ def equivalent_scenario(cfg: Config, j: int, s: JointScales) -> Config:
         raise ConfigError(f"saturation.u_max[{j}]",
                           f"{s.u_max:.4g} N m does not hold the static torque {s.tau0:.4g} N m of "
                           f"joint {j + 1} at the reference's offsets")
-    plant = PlantParams(M=s.inertia, L=1.0, g=s.gravity / s.inertia, K=s.K, J=s.J, B=s.B,
+    check_choice("--inertia", inertia, INERTIAS)
+    m = s.inertia if inertia == "held" else s.apparent_min
+    plant = PlantParams(M=m, L=1.0, g=s.gravity / m, K=s.K, J=s.J, B=s.B,
                         friction=Friction(kind="viscous", viscous=s.fv))
     return Config(name=f"{cfg.name}-joint{j + 1}", plant=plant,
                   saturation=Saturation(kind=cfg.saturation.kind, u_max=s.u_law),
@@ -258,7 +275,7 @@ def torque_rescaled(controller, trigger, ratio: float):
 
 
 def design_joints(cfg: Config, knowledge: str = "rough", antiwindup: str = "none",
-                  n_points: int = N_POINTS) -> tuple[Config, JointDesign]:
+                  n_points: int = N_POINTS, inertia: str = "held") -> tuple[Config, JointDesign]:
     """A complete decentralised ETABTC scenario for ``cfg``'s robot, each joint by the single-link rule.
 
     Parameters
@@ -274,6 +291,8 @@ def design_joints(cfg: Config, knowledge: str = "rough", antiwindup: str = "none
         Passed to the single-link rule per joint (``aw_u_max`` the torque left to the law).
     n_points : int
         Grid of :func:`joint_scales`.
+    inertia : {"held", "free"}
+        The equivalent link's inertia (:data:`INERTIAS`).
 
     Returns
     -------
@@ -286,13 +305,14 @@ def design_joints(cfg: Config, knowledge: str = "rough", antiwindup: str = "none
     """
     check_choice("--knowledge", knowledge, KNOWLEDGE)
     check_choice("--antiwindup", antiwindup, ("none", "freeze", "auxiliary"))
+    check_choice("--inertia", inertia, INERTIAS)
     if not isinstance(cfg, Config):
         raise ConfigError("config", f"design needs a Config (got {type(cfg).__name__})")
     scales = joint_scales(cfg, n_points)
     ctrls, trigs, rules, ratios = [], [], [], []
     sim = None
     for j, s in enumerate(scales):
-        eq = equivalent_scenario(cfg, j, s)
+        eq = equivalent_scenario(cfg, j, s, inertia)
         out, rule = design(eq, knowledge, antiwindup=antiwindup)
         ctrl, trig = out.controller, out.trigger
         ratio = 1.0
@@ -330,6 +350,10 @@ def add_cli_dispatch(subparsers) -> None:
     """
     p = subparsers.choices["design"]
     single = p.get_default("handler")
+    p.add_argument("--inertia", default="held", choices=INERTIAS,
+                   help="robots of several joints: each joint's equivalent link inertia, the largest M_jj "
+                        "(held, default) or the smallest 1/(M^-1)_jj (free) along the reference "
+                        "(docs/multijoint.md)")
 
     def handler(args) -> int:
         from .cliargs import scenario_from_args
@@ -348,7 +372,7 @@ def _cmd_design_joints(args, cfg: Config) -> int:
     from .config import dumps_config
     from .io import write_text_atomic
 
-    designed, jd = design_joints(cfg, args.knowledge, antiwindup=args.antiwindup)
+    designed, jd = design_joints(cfg, args.knowledge, antiwindup=args.antiwindup, inertia=args.inertia)
     write_text_atomic(args.out, dumps_config(designed))
     print(f"design {jd.knowledge}, per joint ({len(jd.scales)} joints):")
     for j, (s, rule, ratio) in enumerate(zip(jd.scales, jd.rules, jd.torque_ratios, strict=True)):
