@@ -91,7 +91,7 @@ def test_each_joint_gets_the_single_link_rule_of_its_equivalent(two_link):
     assert ctrl.NAME == "decentralised" and trig.NAME == "per-actuator"
     for j, s in enumerate(jd.scales):
         # the equivalent built by hand from the joint's numbers
-        plant = PlantParams(M=s.inertia, L=1.0, g=s.gravity / s.inertia, K=s.K, J=s.J, B=s.B,
+        plant = PlantParams(M=s.apparent_min, L=1.0, g=s.gravity / s.apparent_min, K=s.K, J=s.J, B=s.B,
                             friction=Friction(kind="viscous", viscous=s.fv))
         eq = equivalent_scenario(cfg, j, s)
         assert eq.plant == plant
@@ -118,14 +118,15 @@ def test_design_is_deterministic(two_link):
     assert dumps_config(again) == dumps_config(designed)
 
 
-def test_free_inertia_gives_the_equivalent_the_smallest_apparent_inertia(two_link):
+def test_held_inertia_gives_the_equivalent_the_largest_diagonal_inertia(two_link):
     cfg, (_, jd) = two_link
-    _, jf = design_joints(cfg, "exact", inertia="free")
+    _, jf = design_joints(cfg, "exact", inertia="held")
     assert jf.scales == jd.scales
     for j, s in enumerate(jf.scales):
-        eq = equivalent_scenario(cfg, j, s, "free")
-        assert eq.plant.M == s.apparent_min
+        eq = equivalent_scenario(cfg, j, s, "held")
+        assert eq.plant.M == s.inertia
         assert jf.rules[j].loops.gains == design(eq, "exact")[1].loops.gains
+        assert jf.rules[j].loops.gains != jd.rules[j].loops.gains  # the two choices differ here
     with pytest.raises(ConfigError, match="--inertia"):
         design_joints(cfg, inertia="loose")
 
@@ -179,3 +180,15 @@ def test_cli_design_on_a_robot_writes_a_runnable_scenario(tmp_path, capsys):
     assert cfg.controller.u0 == pytest.approx([s.tau0 for s in joint_scales(load_preset(PRESET))])
     assert main(["design", "--preset", PRESET, "--out", str(tmp_path / "d.txt")]) == 2
     assert not (tmp_path / "d.txt").exists()
+
+
+@pytest.mark.long
+def test_ur5_etabtc_preset_is_the_per_joint_design():
+    """The shipped ur5-etabtc is what the per-joint design writes for ur5-model; a 1 s closed loop tracks."""
+    designed, _ = design_joints(load_preset("ur5-model"), "exact")
+    preset = load_preset("ur5-etabtc")
+    for section in ("plant", "saturation", "reference", "controller", "trigger", "sim"):
+        assert getattr(preset, section) == getattr(designed, section), section
+    res = simulate(preset.replace(sim=replace(preset.sim, t_end=1.0)))
+    assert res.status == "ok"
+    assert res.metrics["rms_z1"] < 0.05

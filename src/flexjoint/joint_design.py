@@ -8,13 +8,14 @@ docs/robot.md) chooses for a *single-link equivalent* of that joint, built from
 the robot's own time scales along the scenario's reference (docs/multijoint.md,
 "The per-joint design rule"):
 
-* link inertia ``M L^2`` (``L = 1``), by ``inertia``: ``"held"`` (default)
-  the largest diagonal entry ``M_jj(q_d(t))`` of the mass matrix along the
-  reference, the inertia joint ``j``'s spring moves when the other links are
-  held, and the slowest spring mode ``sqrt(K_j / M_jj)``; ``"free"`` the
-  smallest ``1 / (M^-1)_jj``, the inertia it moves when the other links are
-  free (on the two-link arm 8x smaller for joint 2: the links are strongly
-  coupled);
+* link inertia ``M L^2`` (``L = 1``), by ``inertia``: ``"free"`` (default)
+  the smallest ``1 / (M^-1)_jj(q_d(t))`` along the reference, the inertia
+  joint ``j``'s spring moves when the other links are free (the fastest
+  spring mode it can see); ``"held"`` the largest diagonal entry
+  ``M_jj(q_d(t))``, the inertia it moves when the other links are held (the
+  slowest). On the two-link arm the two differ 8x for each joint (the links
+  are strongly coupled); on both shipped robots ``"free"`` did better
+  (docs/multijoint.md);
 * gravity ``M g L``: the largest ``|g_j(q_d(t))|`` along the reference (the
   gravity torque bound, N m), as ``g = max |g_j| / max M_jj``; the rule's
   linearisation then carries a gravity stiffness of that size;
@@ -239,7 +240,7 @@ def joint_scales(cfg: Config, n_points: int = N_POINTS) -> tuple[JointScales, ..
 INERTIAS = ("held", "free")
 
 
-def equivalent_scenario(cfg: Config, j: int, s: JointScales, inertia: str = "held") -> Config:
+def equivalent_scenario(cfg: Config, j: int, s: JointScales, inertia: str = "free") -> Config:
     """Joint ``j``'s single-link equivalent (module docstring): the scenario the single-link rule sees.
 
     Plant ``M = max M_jj``, ``L = 1``, ``g = max |g_j| / M``, the joint's
@@ -275,7 +276,7 @@ def torque_rescaled(controller, trigger, ratio: float):
 
 
 def design_joints(cfg: Config, knowledge: str = "rough", antiwindup: str = "none",
-                  n_points: int = N_POINTS, inertia: str = "held") -> tuple[Config, JointDesign]:
+                  n_points: int = N_POINTS, inertia: str = "free") -> tuple[Config, JointDesign]:
     """A complete decentralised ETABTC scenario for ``cfg``'s robot, each joint by the single-link rule.
 
     Parameters
@@ -350,9 +351,9 @@ def add_cli_dispatch(subparsers) -> None:
     """
     p = subparsers.choices["design"]
     single = p.get_default("handler")
-    p.add_argument("--inertia", default="held", choices=INERTIAS,
-                   help="robots of several joints: each joint's equivalent link inertia, the largest M_jj "
-                        "(held, default) or the smallest 1/(M^-1)_jj (free) along the reference "
+    p.add_argument("--inertia", default="free", choices=INERTIAS,
+                   help="robots of several joints: each joint's equivalent link inertia, the smallest "
+                        "1/(M^-1)_jj (free, default) or the largest M_jj (held) along the reference "
                         "(docs/multijoint.md)")
 
     def handler(args) -> int:
@@ -376,7 +377,9 @@ def _cmd_design_joints(args, cfg: Config) -> int:
     write_text_atomic(args.out, dumps_config(designed))
     print(f"design {jd.knowledge}, per joint ({len(jd.scales)} joints):")
     for j, (s, rule, ratio) in enumerate(zip(jd.scales, jd.rules, jd.torque_ratios, strict=True)):
-        print(f"joint {j + 1}: max M_jj {s.inertia:.4g} kg m^2, sqrt(K/M_jj) {s.spring_frequency:.4g} rad/s, "
+        m = s.inertia if args.inertia == "held" else s.apparent_min
+        print(f"joint {j + 1}: max M_jj {s.inertia:.4g} kg m^2, min 1/(M^-1)_jj {s.apparent_min:.4g} kg m^2, "
+              f"sqrt(K/I) {math.sqrt(s.K / m):.4g} rad/s with I the {args.inertia} one, "
               f"J/B {s.rotor_time_constant:.4g} s, max |g_j| {s.gravity:.4g} N m, operating point "
               f"q0 {s.q0:.4g} rad, tau0 {s.tau0:.4g} N m, peak law torque {s.peak_law_torque:.4g} of "
               f"{s.u_law:.4g} N m; " + ", ".join(f"{k} = {v:.4g}" for k, v in rule.changes.items())
