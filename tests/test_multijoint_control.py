@@ -11,7 +11,8 @@ from flexjoint.errors import ConfigError
 from flexjoint.presets import list_presets, preset_dict
 
 ROBOT_PRESETS = ("two-link-etabtc", "two-link-etabtc-periodic", "two-link-pd-gravity",
-                 "two-link-pd-gravity-p2p", "two-link-model", "two-link-model-event", "ur5-model")
+                 "two-link-pd-gravity-p2p", "two-link-model", "two-link-model-event", "ur5-model",
+                 "ur5-etabtc")
 
 
 def _cfg(preset: str, **over) -> fj.Config:
