@@ -143,7 +143,7 @@ def paper_reference() -> SumOfSines:
     return SumOfSines(amplitudes=(0.5, 0.5), omegas=(1.0, 0.5))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def sines_eval(p, t: float, out) -> None:
     """Write ``y_d`` and its derivatives 1..4 of a :class:`SumOfSines` at ``t`` into ``out[0:5]``."""
     out[0] = p.offset

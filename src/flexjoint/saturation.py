@@ -113,14 +113,14 @@ def saturate(kind: int, u_max: float, u_c: float) -> float:
     return u_c
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def limit_of(sat, i: int) -> float:
     """Actuator ``i``'s limit (N m) in saturation record ``sat`` (one entry: the same for all)."""
     lim = sat.u_max
     return lim[i] if lim.shape[0] > 1 else lim[0]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def saturate_of(sat, i: int, u_c: float) -> float:
     """Applied input of actuator ``i`` for command ``u_c`` under saturation record ``sat``."""
     return saturate(sat.kind, limit_of(sat, i), u_c)

@@ -64,7 +64,7 @@ from ..plant import PlantParams
 from ..records import make_record
 from ..registry import CONTROLLERS
 from .base import ControllerBase
-from .rbf import RBF_LAYOUTS, rbf_centres, rbf_norm, rbf_norm_diagonal
+from .rbf import RBF_LAYOUTS, diagonal_sums, rbf_centres, rbf_norm, rbf_norm_diagonal_sums
 from .xing import check_xing, xing_tanh_law
 
 __all__ = ["ETABTC", "etabtc_eval", "etabtc_init", "solve_beta"]
@@ -81,6 +81,8 @@ LOOP_LAGGED, LOOP_OMIT, LOOP_SOLVE = (LOOP_MODES.index(m) for m in LOOP_MODES)
 RHO2_PRINTED = RHO2_LAWS.index("printed")
 FINIT_ALPHA, FINIT_STATE, FINIT_ZERO = (FILTER_INITS.index(m) for m in FILTER_INITS)
 DIAGONAL = RBF_LAYOUTS.index("diagonal")
+#: where the cache of the RBF norms starts in ``mem``, and the ``mem`` size that holds it
+MEM_CACHE, N_MEM_CACHED = 3, 10
 AW_NONE, AW_FREEZE, AW_AUXILIARY = (ANTIWINDUP.index(m) for m in ANTIWINDUP)
 
 
@@ -166,7 +168,9 @@ class ETABTC(ControllerBase):
         "loop_fallback",
         "u_law",
     )
-    N_MEM: ClassVar[int] = 3
+    #: ``mem``: lagged theta_2, theta_3, the fallback count (``mem[0..2]``), then the cache of
+    #: the RBF norms of the last measurement (``mem[3..9]``, :func:`_psi_norms`)
+    N_MEM: ClassVar[int] = N_MEM_CACHED
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
         "rbf2_layout": RBF_LAYOUTS,
         "rbf4_layout": RBF_LAYOUTS,
@@ -261,7 +265,7 @@ class ETABTC(ControllerBase):
         return make_record(self, c2=np.ascontiguousarray(c2.ravel()), c4=np.ascontiguousarray(c4.ravel()))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_beta(A: float, C: float, c: float):
     """Smallest root ``b >= A`` of ``b = A + |C - c b^2|``; returns ``(b, found)``.
 
@@ -300,16 +304,58 @@ def solve_beta(A: float, C: float, c: float):
     return best, True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _psi_norm(x, centres, dim, layout, lo, hi, width) -> float:
-    """``||Psi(x[0:dim])||`` of (11): the fast form for the diagonal layout, else the direct sum."""
+    """``||Psi(x[0:dim])||`` of (11): the fast form for the diagonal layout, else the direct sum.
+
+    Inlined, and the diagonal form gets scalars only: no array crosses a compiled call
+    there (numba counts the references of each array argument of a call, docs/performance.md).
+    """
     n = centres.shape[0] // dim
     if layout == DIAGONAL:
-        return rbf_norm_diagonal(x, n, dim, lo, hi, width)
+        s1, s2 = diagonal_sums(x, dim)
+        return rbf_norm_diagonal_sums(s1, s2, n, dim, lo, hi, width)
     return rbf_norm(x, centres, n, dim, width)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _psi_norms(p, x, mem):
+    """``(||Psi(x1, x2)||, ||Psi(x1..x4)||)`` of (11), from the cache in ``mem`` when ``x`` is the same.
+
+    Both norms depend on the measurement ``x[0:4]`` only, which a sampled controller
+    holds over its sample: the sample's evaluation and the four RK4 stages of
+    :func:`flexjoint.sim.engine.advance_controller` see the same ``x``. The norms
+    of the last ``x`` are kept in ``mem[MEM_CACHE:]`` (a flag, the four entries of
+    ``x``, the two norms) and reused when all four entries compare equal: the same
+    values the same arithmetic would give again, so nothing changes but the time.
+    A ``mem`` shorter than :data:`N_MEM` (a caller with the three entries of the
+    lagged thetas) computes both norms every time.
+    """
+    lo, hi, width = p.rbf_lo, p.rbf_hi, p.rbf_width  # centre box and breadth of (11)
+    cache = mem.shape[0] >= N_MEM_CACHED
+    c = MEM_CACHE
+    if (cache and mem[c] == 1.0 and mem[c + 1] == x[0] and mem[c + 2] == x[1] and mem[c + 3] == x[2]
+            and mem[c + 4] == x[3]):
+        return mem[c + 5], mem[c + 6]
+    # the dimensions as np.intp, not literals: numba compiles a callee once per literal argument
+    # (here both RBF norms twice), the same arithmetic either way
+    n2 = _psi_norm(x, p.c2, np.intp(2), p.rbf2_layout, lo, hi, width)
+    n4 = _psi_norm(x, p.c4, np.intp(4), p.rbf4_layout, lo, hi, width)
+    if cache:
+        mem[c] = 1.0
+        mem[c + 1] = x[0]
+        mem[c + 2] = x[1]
+        mem[c + 3] = x[2]
+        mem[c + 4] = x[3]
+        mem[c + 5] = n2
+        mem[c + 6] = n4
+    return n2, n4
+
+
+# error_model="numpy": no ZeroDivisionError branches (every divisor is checked by the config:
+# tau2..tau4, the node spacing), whose raise paths kept numba from pruning the reference counts
+# of the array arguments (docs/performance.md, "Step API")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def etabtc_eval(p, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
     """Evaluate (13)-(53) at one instant; write ``xc'`` into ``dxc``; return ``u_hat`` (52)."""
     return _etabtc(p, p.algebraic_loop, t, x, yd, xc, mem, at_sample, dxc, diag)
@@ -326,7 +372,6 @@ def _etabtc(p, loop, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
     s1, m1, s2, m2, s3, m3 = p.sigma1, p.mu1, p.sigma2, p.mu2, p.sigma3, p.mu3
     # sign of theta (docs/paper-notes.md, section 3.1)
     sg = 1.0 if p.theta_convention == CHI_MINUS_ALPHA else -1.0
-    c2, c4 = p.c2, p.c4
     chi2, chi3, chi4, r1, r2, r3 = xc[0], xc[1], xc[2], xc[3], xc[4], xc[5]
     fallback = 0.0
 
@@ -337,10 +382,8 @@ def _etabtc(p, loop, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
 
     # Step 2
     z2 = x[1] - chi2  # (14)
-    lo, hi, width = p.rbf_lo, p.rbf_hi, p.rbf_width  # centre box and breadth of (11)
-    # the dimensions as np.intp, not literals: numba compiles a callee once per literal argument
-    # (here _psi_norm and both RBF norms twice), the same arithmetic either way
-    A1 = _psi_norm(x, c2, np.intp(2), p.rbf2_layout, lo, hi, width) + 1.0  # ||Psi(x1, x2)|| + 1, (11)
+    psi2, psi4 = _psi_norms(p, x, mem)  # ||Psi(x1, x2)||, ||Psi(x1..x4)|| of (11)
+    A1 = psi2 + 1.0  # ||Psi(x1, x2)|| + 1, (11)
     if loop == LOOP_LAGGED:  # lagged theta_2
         b1 = A1 + abs(chi2d - z2 * z2 - mem[0])
     elif loop == LOOP_OMIT:  # theta_2 omitted
@@ -378,7 +421,7 @@ def _etabtc(p, loop, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
 
     # Step 4
     z4 = x[3] - chi4  # (14)
-    b3 = _psi_norm(x, c4, np.intp(4), p.rbf4_layout, lo, hi, width) + abs(chi4d + z3) + 1.0  # (50) beta_3
+    b3 = psi4 + abs(chi4d + z3) + 1.0  # (50) beta_3
     aw = p.antiwindup
     z4u = z4 - xc[6] if aw == AW_AUXILIARY else z4  # anti-windup "auxiliary": z4 - xi in (52), (53)
     u_hat = -k4 * z4u - r3 * s3 * z4u * b3 * b3  # (52) control law
@@ -435,6 +478,8 @@ def etabtc_init(p, t, x, yd, xc, mem) -> None:
     mem[0] = 0.0
     mem[1] = 0.0
     mem[2] = 0.0
+    if mem.shape[0] >= N_MEM_CACHED:
+        mem[MEM_CACHE] = 0.0  # no cached RBF norms
     finit = p.filter_init
     if finit == FINIT_STATE:  # chi_i(0) = x_i(0): z_i(0) = 0
         xc[0] = x[1]

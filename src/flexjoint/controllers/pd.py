@@ -66,7 +66,7 @@ class PDGravity(ControllerBase):
         return make_record(self, nominal=(self.nominal or plant or PlantParams()).record())
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pd_eval(p, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
     """PD plus gravity compensation (module docstring)."""
     kp, kd, n = p.kp, p.kd, p.nominal

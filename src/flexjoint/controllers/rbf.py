@@ -23,7 +23,8 @@ from numba import njit
 
 from ..errors import ConfigError
 
-__all__ = ["rbf_centres", "rbf_norm", "RBF_LAYOUTS"]
+__all__ = ["rbf_centres", "rbf_norm", "rbf_norm_diagonal", "rbf_norm_diagonal_sums", "diagonal_sums",
+           "RBF_LAYOUTS"]
 
 RBF_LAYOUTS = ("diagonal", "grid", "halton")
 
@@ -88,7 +89,7 @@ def rbf_centres(layout: str, n: int, dim: int, lo: float = -2.0, hi: float = 2.0
     raise ConfigError("controller.rbf_layout", f"must be one of {RBF_LAYOUTS} (got {layout!r})")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def rbf_norm(x, centres, n: int, dim: int, width: float) -> float:
     """``||Psi(X)||`` for ``X = x[0:dim]``: (11) with breadth ``omega = width``.
 
@@ -106,23 +107,47 @@ def rbf_norm(x, centres, n: int, dim: int, width: float) -> float:
     return math.sqrt(acc)
 
 
-@njit(cache=True)
-def rbf_norm_diagonal(x, n: int, dim: int, lo: float, hi: float, width: float) -> float:
-    """``||Psi(X)||`` for the ``"diagonal"`` layout, in O(1) exponentials.
+@njit(cache=True, inline="always")
+def diagonal_sums(x, dim: int):
+    """``(sum X_j, sum X_j^2)`` of ``X = x[0:dim]``, the inputs of :func:`rbf_norm_diagonal_sums`.
 
-    The same quantity as :func:`rbf_norm` with centres ``(s_i, ..., s_i)``,
-    ``s_i = lo + i (hi - lo)/(n - 1)``. Completing the square,
-    ``|X - c_i|^2 = dim (s_i - m)^2 + S2 - dim m^2`` with ``m = mean(X)`` and
-    ``S2 = sum X_j^2``, so ``sum_i Psi_i^2 = exp(-2 (S2 - dim m^2)/w^2)
-    sum_i exp(-a (s_i - m)^2)`` with ``a = 2 dim / w^2``. The sum starts at
-    the node nearest ``m`` and runs outwards by the recurrences
-    ``e_{i+1} = e_i r_i``, ``r_{i+1} = r_i q`` (ratios below one: no overflow).
+    Inlined into its callers: no array crosses a compiled call (numba counts the
+    references of every array argument of a call that is not inlined).
     """
     s1 = 0.0
     s2 = 0.0
     for j in range(dim):
         s1 += x[j]
         s2 += x[j] * x[j]
+    return s1, s2
+
+
+@njit(cache=True)
+def rbf_norm_diagonal(x, n: int, dim: int, lo: float, hi: float, width: float) -> float:
+    """``||Psi(X)||`` for the ``"diagonal"`` layout, in O(1) exponentials.
+
+    The same quantity as :func:`rbf_norm` with centres ``(s_i, ..., s_i)``,
+    ``s_i = lo + i (hi - lo)/(n - 1)``: :func:`rbf_norm_diagonal_sums` of
+    :func:`diagonal_sums` of ``x``.
+    """
+    s1, s2 = diagonal_sums(x, dim)
+    return rbf_norm_diagonal_sums(s1, s2, n, dim, lo, hi, width)
+
+
+@njit(cache=True, error_model="numpy")
+def rbf_norm_diagonal_sums(s1: float, s2: float, n: int, dim: int, lo: float, hi: float,
+                           width: float) -> float:
+    """:func:`rbf_norm_diagonal` from the sums ``s1 = sum X_j``, ``s2 = sum X_j^2`` (scalars only).
+
+    Completing the square,
+    ``|X - c_i|^2 = dim (s_i - m)^2 + S2 - dim m^2`` with ``m = mean(X)`` and
+    ``S2 = sum X_j^2``, so ``sum_i Psi_i^2 = exp(-2 (S2 - dim m^2)/w^2)
+    sum_i exp(-a (s_i - m)^2)`` with ``a = 2 dim / w^2``. The sum starts at
+    the node nearest ``m`` and runs outwards by the recurrences
+    ``e_{i+1} = e_i r_i``, ``r_{i+1} = r_i q`` (ratios below one: no overflow).
+    The divisors ``dim``, ``n - 1`` and the node spacing are non-zero (the
+    config checks ``rbf_nodes`` and the spacing), hence ``error_model="numpy"``.
+    """
     m = s1 / dim
     inv = 1.0 / (width * width)
     a = 2.0 * dim * inv

@@ -102,7 +102,7 @@ def new_workspace(nc, n_diag, nu):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _joint_deriv(plant, ctrl, ref, nx, nc, t, y, u, nrow, dy, xm, yd, mem, diag, wu):
     """Right-hand side of the joint plant + controller state ``y = [x, xc]``."""
     plant_rhs(plant, y[:nx], u, dy[:nx])
@@ -184,7 +184,7 @@ def controller_init(ctrl, ref, xm, xc, mem, ts, hold, ws) -> None:
     ctrl_init_vec(ctrl, 0.0, xm, ws.yd, xc, mem)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def controller_sample(ctrl, trig, ref, sat, T_s, k, t, xm, xc, mem, ts, hold, advance, ws):
     """Everything that happens at controller sample ``k``; returns ``(u_hat[0], cause[0], updated)``.
 

@@ -118,7 +118,7 @@ def guard_open(t, t_last, min_inter_event) -> bool:
     return (t - t_last) >= min_inter_event - GUARD_TOL
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def actuator_input(first, k, t, T_s, xm, yd, u_hat, hold, sat, i):
     """The :class:`TriggerInput` of actuator ``i`` (joint ``i``'s error, command and limit)."""
     uh = u_hat[i]

@@ -111,7 +111,7 @@ class MixedTrigger(TriggerBase):
         self.check_choices()
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def mixed_check(p, ts, s) -> int:
     """(54); ``ts = [integral of |s|, last event time, external episode served]``."""
     t = s.t
