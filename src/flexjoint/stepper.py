@@ -171,6 +171,7 @@ class ControllerRuntime:
         self._uhat = np.zeros(nu)
         self._wu = np.zeros(nu)
         self._cause = np.zeros(nu, dtype=np.int64)
+        self._yds = np.zeros((nu, N_DERIV))
         if nu > 1:
             self.step_raw = self._step_raw_vec  # arrays of the n actuators (step_raw's docstring)
         self._xm = np.zeros(self._nx)
@@ -186,7 +187,7 @@ class ControllerRuntime:
         )
         w = self._w
         self._ws = Workspace(self._yd, self._dxc, self._diag, w[0], w[1], w[2], w[3], w[4], self._wdiag,
-                             self._uhat, self._wu, self._cause)
+                             self._uhat, self._wu, self._cause, self._yds)
         # the records and buffers, held once by compiled code (flexjoint.sim.bound)
         self._bound_sample = bind(self._ctrl, self._trig, self._ref, self._sat, self.sample_period,
                                   self._m, self._h, self._bound, self._xm, self._xc, self._mem,

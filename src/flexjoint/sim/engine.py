@@ -90,6 +90,7 @@ class Workspace(NamedTuple):
     u_hat: np.ndarray  # (n,) control law output of the sample, N m
     wu: np.ndarray  # (n,) outputs of the intermediate stages (discarded)
     cause: np.ndarray  # (n,) int64 update cause of each actuator at the sample
+    yds: np.ndarray  # (n, N_DERIV) reference of the later RK4 stages of advance_controller
 
 
 @njit(cache=True)
@@ -98,7 +99,7 @@ def new_workspace(nc, n_diag, nu):
     return Workspace(
         np.zeros((nu, N_DERIV)), np.zeros(nc), np.zeros(n_diag), np.zeros(nc), np.zeros(nc),
         np.zeros(nc), np.zeros(nc), np.zeros(nc), np.zeros(n_diag), np.zeros(nu), np.zeros(nu),
-        np.zeros(nu, dtype=np.int64),
+        np.zeros(nu, dtype=np.int64), np.zeros((nu, N_DERIV)),
     )
 
 
@@ -147,19 +148,20 @@ def rk4_plant_step(plant, x, u, h, k1, k2, k3, k4, tmp) -> None:
 def advance_controller(ctrl, ref, t, T, xm, xc, mem, ws) -> None:
     """Advance the controller states ``xc`` over ``[t, t + T]`` by one RK4 step, ``xm`` held.
 
-    Uses ``ws.yd`` as scratch (it holds ``y_d(t + T)`` afterwards).
+    ``ws.yd`` must hold ``y_d(t)`` (the sample's, :func:`controller_sample`) and keeps it;
+    the later stages' references go to ``ws.yds``.
     """
     nc = xc.shape[0]
     if nc == 0:
         return
-    k1, k2, k3, k4, tmp, yd, diag, wu = ws.k1, ws.k2, ws.k3, ws.k4, ws.tmp, ws.yd, ws.wdiag, ws.wu
+    k1, k2, k3, k4, tmp, diag, wu = ws.k1, ws.k2, ws.k3, ws.k4, ws.tmp, ws.wdiag, ws.wu
     # a runtime False, not the literal: numba compiles a separate specialisation of every
     # controller for each *literal* boolean it is called with
     no = nc < 0
-    ref_eval_vec(ref, t, yd)
-    ctrl_eval_vec(ctrl, t, xm, yd, xc, mem, no, k1, diag, wu)
+    ctrl_eval_vec(ctrl, t, xm, ws.yd, xc, mem, no, k1, diag, wu)  # the first stage at the sample's y_d(t)
     for j in range(nc):
         tmp[j] = xc[j] + 0.5 * T * k1[j]
+    yd = ws.yds
     ref_eval_vec(ref, t + 0.5 * T, yd)
     ctrl_eval_vec(ctrl, t + 0.5 * T, xm, yd, tmp, mem, no, k2, diag, wu)
     for j in range(nc):
@@ -209,10 +211,8 @@ def controller_sample(ctrl, trig, ref, sat, T_s, k, t, xm, xc, mem, ts, hold, ad
         if cause[i] != 0:
             hold[i] = u_hat[i]
             updated += 1
-    if advance:
-        # yd is reused as scratch by advance_controller; z1 was used above
+    if advance:  # ws.yd keeps y_d(t) (the stages evaluate the reference into ws.yds)
         advance_controller(ctrl, ref, t, T_s, xm, xc, mem, ws)
-        ref_eval_vec(ref, t, yd)
     return u_hat[0], cause[0], updated
 
 
@@ -238,6 +238,24 @@ def _bad(y, bound):
         if not (abs(v) <= bound):  # also catches NaN
             return j
     return -1
+
+
+# _nrt=False: numba counts no references here (it allocates nothing): the view of the plant
+# state cost an atomic increment and decrement per RK4 step inside run_kernel (docs/performance.md)
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _plant_sample(plant, y, nx, u, h, m, bound, k1, k2, k3, k4, tmp):
+    """The plant's ``m`` RK4 steps over one sample (``y[:nx]`` in place), each followed by the bound check.
+
+    Returns ``(i, signal)`` of the first step ``i`` after which entry ``signal`` of ``y``
+    is non-finite or beyond ``bound``, or ``(m, -1)``.
+    """
+    xp = y[:nx]
+    for i in range(m):
+        rk4_plant_step(plant, xp, u, h, k1, k2, k3, k4, tmp)
+        bad = _bad(y, bound)
+        if bad >= 0:
+            return i, bad
+    return m, -1
 
 
 @njit(cache=True, error_model="numpy")
@@ -369,12 +387,9 @@ def run_kernel(plant, ctrl, trig, sat, ref, opts, x0, noise, out, sizes, net, ch
                 if bad >= 0:
                     return DIVERGED, r, (k * m + i + 1) * h, bad, n_tx
         else:  # controller states already advanced by controller_sample
-            xp = y[:nx]
-            for i in range(m):
-                rk4_plant_step(plant, xp, u, h, k1, k2, k3, k4, tmp)
-                bad = _bad(y, bound)
-                if bad >= 0:
-                    return DIVERGED, r, (k * m + i + 1) * h, bad, n_tx
+            i, bad = _plant_sample(plant, y, nx, u, h, m, bound, k1, k2, k3, k4, tmp)
+            if bad >= 0:
+                return DIVERGED, r, (k * m + i + 1) * h, bad, n_tx
     return OK, r, n_samples * m * h, -1, n_tx
 
 
