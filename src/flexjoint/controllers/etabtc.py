@@ -352,9 +352,9 @@ def _psi_norms(p, x, mem):
     return n2, n4
 
 
-# error_model="numpy": no ZeroDivisionError branches (every divisor is checked by the config:
-# tau2..tau4, the node spacing), whose raise paths kept numba from pruning the reference counts
-# of the array arguments (docs/performance.md, "Step API")
+# _nrt=False: no reference counting of the array arguments (nothing is allocated here), which
+# was about a third of an evaluation; error_model="numpy": no ZeroDivisionError branches (every
+# divisor is checked by the config: tau2..tau4, the node spacing). docs/performance.md, "Monte Carlo"
 @njit(cache=True, error_model="numpy", _nrt=False)
 def etabtc_eval(p, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
     """Evaluate (13)-(53) at one instant; write ``xc'`` into ``dxc``; return ``u_hat`` (52)."""
