@@ -84,13 +84,13 @@ def torque_scale(cfg: Config, nominal: PlantParams | None = None) -> float:
 #: Filter constants of chi_3 and chi_4 (s): the anchor's, faster than every inner loop below.
 TAU3, TAU4 = 0.00156, 0.000782
 #: Candidate outer loops (k1 in 1/s, tau2 in s), gentle to fast; k1 tau2 stays about 1-2.
-OUTER = ((2.0, 1.0), (3.0, 0.5), (5.95, 0.264), (10.0, 0.1))
+OUTER = ((2.0, 1.0), (3.0, 0.5), (5.95, 0.264), (10.0, 0.1), (20.0, 0.1), (40.0, 0.05))
 #: Candidate k2 (s): rotor angle per unit link-speed error; 1/(k1 k2) is the static error fraction.
-K2S = (1.0, 3.0, 12.0, 40.0)
+K2S = (0.3, 1.0, 3.0, 8.0, 12.0, 40.0, 100.0)
 #: Candidate effective rotor-position loop rates omega3 = k3 k4/(k4 + B), 1/s.
-OMEGA3 = (2.0, 6.2, 20.0, 60.0)
+OMEGA3 = (2.0, 6.2, 15.0, 40.0, 110.0)
 #: Candidate rotor-velocity loop rates omega4 = (k4 + B)/J, 1/s (at least 1.2 B/J).
-OMEGA4 = (30.0, 100.0, 300.0, 952.0)
+OMEGA4 = (20.0, 30.0, 100.0, 300.0, 952.0)
 #: Predicted tracking error amplitude the rule aims at, rad.
 ERR_GOAL = 0.015
 #: Horizon and final window of the saturated, held linear loop from rest (s): it must have recovered.
@@ -149,6 +149,22 @@ def predicted_error(A: np.ndarray, gains, reference) -> float:
         x = np.linalg.solve(1j * w * np.eye(7) - A, b0 + 1j * w * b1)
         tot += abs(x[0] - 1.0) * abs(amp)
     return float(tot)
+
+
+def _predicted_errors(As: np.ndarray, gains, reference) -> np.ndarray:
+    """:func:`predicted_error` of a stack of closed loops ``As`` (n, 7, 7) at once, rad."""
+    n = As.shape[0]
+    g = np.asarray(gains, dtype=float)
+    b0 = np.zeros((n, 7))
+    b1 = np.zeros((n, 7))
+    b0[:, 4] = g[:, 0] / g[:, 4]
+    b1[:, 4] = 1.0 / g[:, 4]
+    tot = np.zeros(n)
+    eye = np.eye(7)
+    for amp, w in zip(reference.amplitudes, reference.omegas, strict=True):
+        x = np.linalg.solve(1j * w * eye - As, (b0 + 1j * w * b1)[..., None])[..., 0]
+        tot += np.abs(x[:, 0] - 1.0) * abs(amp)
+    return tot
 
 
 def _zoh(A: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -282,27 +298,25 @@ class LoopChoice:
 def choose_loops(plant: PlantParams, u_max: float, reference, hold: float) -> LoopChoice:
     """Scan the candidate loop rates; keep the most accurate one the linear model accepts.
 
-    Accepted: every closed-loop eigenvalue has real part below -0.2 1/s, the
-    loop held over ``hold`` s has spectral radius <= 0.97, the predicted error
-    is <= :data:`ERR_GOAL`, and the loop with its command saturated at
-    ``u_max`` and held for ``hold`` s recovers from its start-up transient
-    (:func:`saturated_tail_error` <= :data:`ERR_GOAL`). Candidates are tried
-    most accurate first; without an accepted one, the least-violating one
-    (the largest of the two errors over :data:`ERR_GOAL`).
+    The candidates are every combination of :data:`OUTER`, :data:`K2S`,
+    :data:`OMEGA3` and :data:`OMEGA4` (1050). Accepted: every closed-loop
+    eigenvalue has real part below -0.2 1/s, the loop held over ``hold`` s has
+    spectral radius <= 0.97, the predicted error is <= :data:`ERR_GOAL`, and the
+    loop with its command saturated at ``u_max`` and held for ``hold`` s
+    recovers from its start-up transient (:func:`saturated_tail_error` <=
+    :data:`ERR_GOAL`). Candidates are tried most accurate first (the two
+    eigenvalue tests of all of them at once, the two held-loop tests lazily);
+    without an accepted one, the least-violating one (the largest of the two
+    errors over :data:`ERR_GOAL`).
     """
-    stable = []
-    least = None  # the candidate with the largest margin, in case none is stable
-    for k1, tau2 in OUTER:
-        for k2 in K2S:
-            for w3 in OMEGA3:
-                for w4 in OMEGA4:
-                    g = loop_gains(plant, k1, tau2, k2, w3, w4)
-                    A = closed_loop_matrix(plant, g)
-                    margin = -float(np.linalg.eigvals(A).real.max())
-                    if least is None or margin > least[1]:
-                        least = (predicted_error(A, g, reference), margin, g, (k1, tau2, k2, w3, w4))
-                    if margin > 0.2:
-                        stable.append((predicted_error(A, g, reference), margin, g, (k1, tau2, k2, w3, w4)))
+    cands = [(k1, tau2, k2, w3, w4) for k1, tau2 in OUTER for k2 in K2S for w3 in OMEGA3 for w4 in OMEGA4]
+    gains = [loop_gains(plant, *r) for r in cands]
+    As = np.stack([closed_loop_matrix(plant, g) for g in gains])
+    margins = -np.linalg.eigvals(As).real.max(axis=1)
+    errs = _predicted_errors(As, gains, reference)
+    i_least = int(np.argmax(margins))
+    least = (float(errs[i_least]), float(margins[i_least]), gains[i_least], cands[i_least])
+    stable = [(float(errs[i]), float(margins[i]), gains[i], cands[i]) for i in np.flatnonzero(margins > 0.2)]
     stable.sort(key=lambda c: c[0])  # most accurate first; check the expensive goals lazily
     best = None
     for err, margin, g, rates in stable:
