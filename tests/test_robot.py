@@ -254,3 +254,60 @@ def test_saturated_tail_error_against_scipy(rates, recovers):
         assert e < 1.5 * unsat
     else:  # an error of the order of the reference, and it is the saturation, not the hold
         assert e > 0.5 and unsat < 0.05
+
+
+def test_batched_predicted_errors_against_scipy_frequency_response():
+    """The scan's batched |H(jw) - 1| sum against scipy's frequency response of each closed loop."""
+    from scipy.signal import freqresp
+
+    from flexjoint.plant import PlantParams
+    from flexjoint.reference import SumOfSines
+    from flexjoint.robot_design import _predicted_errors, closed_loop_matrix, loop_gains
+
+    pl = PlantParams(M=0.3, g=0.0, K=40.0, J=0.002, B=0.05)
+    ref = SumOfSines(amplitudes=(0.5, 0.5), omegas=(1.0, 0.5))
+    rates = [(40.0, 0.05, 100.0, 15.0, 20.0), (5.95, 0.264, 12.0, 6.2, 952.0), (2.0, 1.0, 0.3, 2.0, 30.0)]
+    gains = [loop_gains(pl, *r) for r in rates]
+    As = np.stack([closed_loop_matrix(pl, g) for g in gains])
+    got = _predicted_errors(As, gains, ref)
+    for A, g, e in zip(As, gains, got, strict=True):
+        b = np.zeros((7, 2))
+        b[4] = (g[0] / g[4], 1.0 / g[4])
+        tot = 0.0
+        for amp, w in zip(ref.amplitudes, ref.omegas, strict=True):
+            # y_d = A sin(w t): input column 0 carries y_d, column 1 carries y_d' = j w y_d
+            _, h0 = freqresp((A, b[:, :1], np.eye(7)[:1], np.zeros((1, 1))), w=[w])
+            _, h1 = freqresp((A, b[:, 1:], np.eye(7)[:1], np.zeros((1, 1))), w=[w])
+            tot += abs(h0[0] + 1j * w * h1[0] - 1.0) * amp
+        assert e == pytest.approx(tot, rel=1e-9)
+
+
+def test_wider_scan_picks_a_fast_loop_that_meets_every_goal():
+    """Random plant r0003 (seed 0): the scan's choice, its gains by hand, and the goals it meets,
+    each recomputed with the rule's public one-candidate functions."""
+    from flexjoint.robot_design import (
+        ERR_GOAL,
+        closed_loop_matrix,
+        held_loop_radius,
+        predicted_error,
+        saturated_tail_error,
+    )
+    from flexjoint.suite import _design_config
+
+    sp = random_plants(4, 0)[3]
+    cfg = _design_config("exact", sp, 20.0)  # the suite's scenario for this plant
+    d, rule = design(cfg, "exact")
+    lp = rule.loops
+    assert lp.meets and lp.rates == (20.0, 0.1, 12.0, 2.0, 300.0)  # k1 = 20 1/s: not in the earlier grid
+    J, B = sp.plant.J, sp.plant.B
+    k4 = J * max(300.0, 1.2 * B / J) - B
+    k3 = 2.0 * (k4 + B) / k4
+    c = d.controller
+    assert (c.k1, c.k2, c.tau2) == (20.0, 12.0, 0.1)
+    assert c.k3 == pytest.approx(k3, rel=1e-12) and c.k4 == pytest.approx(k4, rel=1e-12)
+    A = closed_loop_matrix(sp.plant, lp.gains)
+    assert np.linalg.eigvals(A).real.max() < -0.2
+    e = predicted_error(A, lp.gains, cfg.reference)
+    assert e == pytest.approx(lp.error, rel=1e-9) and e <= ERR_GOAL
+    assert held_loop_radius(sp.plant, lp.gains, 0.04) <= 0.97
+    assert saturated_tail_error(sp.plant, lp.gains, cfg.reference, sp.u_max, 0.04) <= ERR_GOAL
