@@ -98,7 +98,7 @@ def test_each_joint_gets_the_single_link_rule_of_its_equivalent(two_link):
         assert eq.reference.offset == 0.0
         assert eq.reference.amplitudes == cfg.reference.joints[j].amplitudes
         assert eq.saturation.u_max == s.u_law
-        single, rule = design(eq, "exact")
+        single, rule = design(eq, "exact", grid="compact")  # the per-joint design scans the compact grid
         r = jd.torque_ratios[j]
         c, t = ctrl.joints[j], trig.actuators[j]
         for k in ("k1", "k2", "k3", "k4", "tau2", "tau3", "tau4", "sigma1", "sigma2"):
@@ -125,7 +125,7 @@ def test_held_inertia_gives_the_equivalent_the_largest_diagonal_inertia(two_link
     for j, s in enumerate(jf.scales):
         eq = equivalent_scenario(cfg, j, s, "held")
         assert eq.plant.M == s.inertia
-        assert jf.rules[j].loops.gains == design(eq, "exact")[1].loops.gains
+        assert jf.rules[j].loops.gains == design(eq, "exact", grid="compact")[1].loops.gains
         assert jf.rules[j].loops.gains != jd.rules[j].loops.gains  # the two choices differ here
     with pytest.raises(ConfigError, match="--inertia"):
         design_joints(cfg, inertia="loose")

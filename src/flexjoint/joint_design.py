@@ -314,7 +314,9 @@ def design_joints(cfg: Config, knowledge: str = "rough", antiwindup: str = "none
     sim = None
     for j, s in enumerate(scales):
         eq = equivalent_scenario(cfg, j, s, inertia)
-        out, rule = design(eq, knowledge, antiwindup=antiwindup)
+        # the single-link rule's earlier 256-point grid: the 1050-point one makes the UR5 design track
+        # far worse (robot_design.GRIDS)
+        out, rule = design(eq, knowledge, antiwindup=antiwindup, grid="compact")
         ctrl, trig = out.controller, out.trigger
         ratio = 1.0
         if knowledge != "none":

@@ -91,6 +91,16 @@ K2S = (0.3, 1.0, 3.0, 8.0, 12.0, 40.0, 100.0)
 OMEGA3 = (2.0, 6.2, 15.0, 40.0, 110.0)
 #: Candidate rotor-velocity loop rates omega4 = (k4 + B)/J, 1/s (at least 1.2 B/J).
 OMEGA4 = (20.0, 30.0, 100.0, 300.0, 952.0)
+#: Candidate grids by name: ``"wide"`` (the four tuples above, 1050 candidates, the default) and
+#: ``"compact"`` (the earlier 256: k1 <= 10 1/s, k2 1-40 s). The per-joint design of
+#: :mod:`flexjoint.joint_design` uses ``"compact"``: with ``"wide"`` the UR5 per-joint design
+#: (``flexjoint design --preset ur5-model --knowledge exact --inertia free``) ran 20 s with a worst
+#: joint's rms z1 of 0.21 rad, against 0.031 rad with ``"compact"``.
+GRIDS = {
+    "wide": (OUTER, K2S, OMEGA3, OMEGA4),
+    "compact": (((2.0, 1.0), (3.0, 0.5), (5.95, 0.264), (10.0, 0.1)), (1.0, 3.0, 12.0, 40.0),
+                (2.0, 6.2, 20.0, 60.0), (30.0, 100.0, 300.0, 952.0)),
+}
 #: Predicted tracking error amplitude the rule aims at, rad.
 ERR_GOAL = 0.015
 #: Horizon and final window of the saturated, held linear loop from rest (s): it must have recovered.
@@ -295,11 +305,12 @@ class LoopChoice:
     saturated_error: float = math.nan
 
 
-def choose_loops(plant: PlantParams, u_max: float, reference, hold: float) -> LoopChoice:
+def choose_loops(plant: PlantParams, u_max: float, reference, hold: float, grid: str = "wide") -> LoopChoice:
     """Scan the candidate loop rates; keep the most accurate one the linear model accepts.
 
-    The candidates are every combination of :data:`OUTER`, :data:`K2S`,
-    :data:`OMEGA3` and :data:`OMEGA4` (1050). Accepted: every closed-loop
+    The candidates are every combination of the ``grid``'s (:data:`GRIDS`)
+    outer loops, ``k2``, ``omega3`` and ``omega4`` (``"wide"``: :data:`OUTER`,
+    :data:`K2S`, :data:`OMEGA3`, :data:`OMEGA4`, 1050 candidates). Accepted: every closed-loop
     eigenvalue has real part below -0.2 1/s, the loop held over ``hold`` s has
     spectral radius <= 0.97, the predicted error is <= :data:`ERR_GOAL`, and the
     loop with its command saturated at ``u_max`` and held for ``hold`` s
@@ -309,7 +320,9 @@ def choose_loops(plant: PlantParams, u_max: float, reference, hold: float) -> Lo
     without an accepted one, the least-violating one (the largest of the two
     errors over :data:`ERR_GOAL`).
     """
-    cands = [(k1, tau2, k2, w3, w4) for k1, tau2 in OUTER for k2 in K2S for w3 in OMEGA3 for w4 in OMEGA4]
+    check_choice("grid", grid, tuple(GRIDS))
+    outer, k2s, omega3s, omega4s = GRIDS[grid]
+    cands = [(k1, tau2, k2, w3, w4) for k1, tau2 in outer for k2 in k2s for w3 in omega3s for w4 in omega4s]
     gains = [loop_gains(plant, *r) for r in cands]
     As = np.stack([closed_loop_matrix(plant, g) for g in gains])
     margins = -np.linalg.eigvals(As).real.max(axis=1)
@@ -368,7 +381,8 @@ SIGMA_OFF = 1e-9
 
 
 def design(
-    cfg: Config, knowledge: str = "rough", nominal: PlantParams | None = None, antiwindup: str = "none"
+    cfg: Config, knowledge: str = "rough", nominal: PlantParams | None = None, antiwindup: str = "none",
+    grid: str = "wide",
 ) -> tuple[Config, DesignRule]:
     """A complete ETABTC scenario for ``cfg``'s plant, reference and actuator.
 
@@ -387,6 +401,8 @@ def design(
         Saturation-aware adaptation of ETABTC (:mod:`flexjoint.controllers.etabtc`):
         ``aw_u_max`` is ``saturation.u_max``, ``aw_gain`` the nominal ``1/J``,
         ``aw_c`` the nominal rotor-velocity loop rate ``(k4 + B)/J``.
+    grid : {"wide", "compact"}
+        The candidate loop rates :func:`choose_loops` scans (:data:`GRIDS`).
 
     Returns
     -------
@@ -413,7 +429,7 @@ def design(
         if not isinstance(cfg.reference, SumOfSines):
             raise ConfigError("reference.kind", "the design rule needs a sines reference")
         hold = cfg.sim.t_end / UPDATE_BUDGET
-        loops = choose_loops(nom, cfg.saturation.u_max, cfg.reference, hold)
+        loops = choose_loops(nom, cfg.saturation.u_max, cfg.reference, hold, grid)
         k1, k2, k3, k4, tau2, tau3, tau4 = loops.gains
         ctrl = replace(ctrl, k1=k1, k2=k2, k3=k3, k4=k4, tau=tau2, tau2=tau2, tau3=tau3, tau4=tau4,
                        sigma1=SIGMA_OFF, sigma2=SIGMA_OFF, sigma3=SIGMA_OFF * math.sqrt(c))
