@@ -41,3 +41,20 @@ def test_refinement_refuses_what_is_not_an_etabtc_design():
     with pytest.raises(ConfigError) as info:
         refine(fj.load_preset("pd-v1", {"sim.t_end": 0.1}), budget=10, workers=1)
     assert info.value.field == "--refine" and "ETABTC" in info.value.message
+
+
+def test_cli_design_refine(tmp_path, capsys):
+    from flexjoint.cli import main
+    from flexjoint.config import config_from_dict, load_config
+
+    out = tmp_path / "d.toml"
+    args = ["design", "--preset", "paper-tuned-v1", "--set", "sim.t_end=1.0", "--knowledge", "exact",
+            "--refine", "10", "--workers", "1", "--out", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "refined by 11 runs" in text
+    cfg = config_from_dict(load_config(out))
+    assert cfg.controller.k1 > 0 and cfg.plant == fj.load_preset("paper-tuned-v1").plant
+    bad = tmp_path / "e.toml"
+    assert main([*args[:-4], "--knowledge", "rough", "--out", str(bad)]) == 2
+    assert "--refine" in capsys.readouterr().err and not bad.exists()

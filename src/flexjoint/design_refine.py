@@ -9,7 +9,7 @@ nonlinear plant, saturation, the event trigger). The search:
   a factor :data:`SPAN` below and above the rule's values (the rule's choice is the start and a
   member of the first population, so the answer is never worse than the rule's);
 * minimises ``rms_z1`` subject to the suite's targets on the tail error and the update budget
-  (:data:`flexjoint.suite.TARGETS`) and ``max |u| <= u_max``, on the scenario as given (its
+  (:data:`flexjoint.plant_suite.TARGETS`) and ``max |u| <= u_max``, on the scenario as given (its
   reference and horizon);
 * has a fixed budget of candidate evaluations (one closed-loop run each) and a seed: the same
   inputs give the same constants.
@@ -25,6 +25,7 @@ from .errors import ConfigError
 from .jobs.design import config_leaves
 from .jobs.executor import LocalExecutor
 from .jobs.tune import TuneResult, tune
+from .plant_suite import TARGETS
 
 __all__ = ["REFINED_KEYS", "SPAN", "Refinement", "refine"]
 
@@ -74,8 +75,6 @@ def refine(cfg: Config, budget: int = 60, seed: int = 0, workers: int | None = N
     progress : bool
         Show the search's progress bar.
     """
-    from .suite import TARGETS  # the suite's run targets (the same numbers as its report)
-
     kind = CONTROLLERS.name_of(cfg.controller)
     if kind != "etabtc":
         raise ConfigError("--refine", f"refines an ETABTC design (the controller is {kind!r})")

@@ -366,6 +366,9 @@ def add_cli_dispatch(subparsers) -> None:
         cfg = scenario_from_args(args)
         if cfg.n_joints == 1:
             return single(args)
+        if args.refine:
+            raise ConfigError("--refine", "refines a single-link design; a robot of several joints is "
+                                          "designed per joint without it")
         return _cmd_design_joints(args, cfg)
 
     p.set_defaults(handler=handler)

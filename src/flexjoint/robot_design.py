@@ -465,6 +465,11 @@ def add_cli(subparsers) -> None:
                    help="what you know of the plant (default rough)")
     p.add_argument("--antiwindup", default="none", choices=("none", "freeze", "auxiliary"),
                    help="saturation-aware adaptation (default none)")
+    p.add_argument("--refine", type=int, default=0, metavar="N",
+                   help="then refine the constants by a short tune of N closed-loop runs on the scenario "
+                        "as given (--knowledge exact only; default 0: off; docs/robot.md)")
+    p.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="local worker processes of --refine (default: every core)")
     p.add_argument("--out", required=True, metavar="FILE.toml", help="scenario file to write")
     p.set_defaults(handler=_cmd_design)
 
@@ -479,10 +484,10 @@ def _cmd_design(args) -> int:
     if not str(out).endswith(".toml"):
         raise ConfigError("--out", f"must be a .toml file name (got {out!r})")
     cfg = scenario_from_args(args)
+    if args.refine and args.knowledge != "exact":
+        raise ConfigError("--refine", f"needs --knowledge exact: it tunes on the plant as given (got "
+                                      f"--knowledge {args.knowledge})")
     designed, rule = design(cfg, args.knowledge, antiwindup=args.antiwindup)
-    text = dumps_config(designed)
-    write_text_atomic(out, text)
-    rep = check(designed)
     print(f"design {rule.knowledge}: torque scale c = {rule.c:.4g}; "
           + ", ".join(f"{k} = {v:.4g}" for k, v in rule.changes.items()))
     if rule.loops is not None:
@@ -491,6 +496,18 @@ def _cmd_design(args) -> int:
               f"predicted error {lp.error:.3g} rad, {lp.saturated_error:.3g} rad saturated and held, "
               f"peak command {lp.peak_command:.3g} N m"
               + ("" if lp.meets else " (no candidate met every goal: least-violating one kept)"))
+    if args.refine:
+        from .design_refine import refine
+
+        ref = refine(designed, budget=args.refine, seed=0, workers=args.workers)
+        s, b = ref.result.start_eval, ref.result.best_eval
+        print(f"refined by {ref.result.n_evaluations} runs: rms_z1 {s['rms_z1']:.4g} -> "
+              f"{b['rms_z1']:.4g} rad, tail {s['max_abs_z1_tail']:.4g} -> "
+              f"{b['max_abs_z1_tail']:.4g} rad, updates {s['updates']:.0f} -> {b['updates']:.0f}; "
+              + ("meets the suite's tail and update targets" if ref.meets else "still misses them"))
+        designed = ref.config
+    write_text_atomic(out, dumps_config(designed))
+    rep = check(designed)
     print(f"check: {rep.verdict}")
     print(f"wrote {out}")
     return 0

@@ -33,10 +33,10 @@ hold on the worst draw, and any diverged draw makes the candidate diverged.
 
 Tuning over the plant suite (``--suite-plants N``, the ``none`` design of the "your robot"
 study: one parameter set for the whole class): every candidate runs on the same ``N`` random
-plants of the suite's family (:func:`flexjoint.suite.random_plants` with ``--suite-seed``, by
+plants of the suite's family (:func:`flexjoint.plant_suite.random_plants` with ``--suite-seed``, by
 default 1, so that the suite report's plants, seed 0, are not the ones tuned on), each with its
 own ``u_max`` and the suite's reference. The value minimised is then the number of plants that
-miss the suite's targets (:func:`flexjoint.suite.meets_targets`) plus the mean shortfall of the
+miss the suite's targets (:func:`flexjoint.plant_suite.meets_targets`) plus the mean shortfall of the
 runs (0 for a plant that meets them, 1 for one that diverged, else the sum of its relative
 target violations capped at 1), a tie-breaker that rewards coming closer; ``--objective``,
 ``--constraint`` and ``--robust`` do not apply.
@@ -65,6 +65,8 @@ from ..config import Config, config_to_dict, dumps_config
 from ..errors import ConfigError
 from ..io import atomic_file, write_json_atomic, write_text_atomic
 from ..metrics import METRIC_NAMES
+from ..plant_suite import TARGETS, meets_targets, random_plants
+from ..reference import SumOfSines
 from .design import (
     ParamSpec,
     RunSpec,
@@ -213,8 +215,6 @@ def suite_penalised(rows: Sequence[dict[str, Any]], u_maxes: Sequence[float]) ->
     (every plant meets the targets) and the mean of every metric over the runs
     that produced it.
     """
-    from ..suite import TARGETS, meets_targets  # the suite module imports the jobs machinery lazily
-
     out: dict[str, Any] = {"n_draws": len(rows)}
     for m in METRIC_NAMES:
         vals = [r[m] for r in rows if r[m] is not None and math.isfinite(r[m])]
@@ -441,12 +441,9 @@ def _suite_draws(base: Config, n: int, suite_seed: int) -> tuple[list[Any], list
     """Step 4 of suite tuning: ``n`` random suite plants as draws, and their ``u_max`` (N m).
 
     Each draw replaces the base's plant, its actuator limit and its reference by the suite
-    plant's (:func:`flexjoint.suite.random_plants`; the suite's sum of sines scaled by the
+    plant's (:func:`flexjoint.plant_suite.random_plants`; the suite's sum of sines scaled by the
     plant's ``reference_scale``), the same way ``flexjoint suite`` runs a design on it.
     """
-    from ..reference import SumOfSines
-    from ..suite import random_plants
-
     if base.n_joints != 1:
         raise ConfigError("--suite-plants", "tunes single-link scenarios (the suite's plants); "
                                             f"this one has {base.n_joints} joints")
