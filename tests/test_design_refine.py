@@ -58,3 +58,17 @@ def test_cli_design_refine(tmp_path, capsys):
     bad = tmp_path / "e.toml"
     assert main([*args[:-4], "--knowledge", "rough", "--out", str(bad)]) == 2
     assert "--refine" in capsys.readouterr().err and not bad.exists()
+
+
+@pytest.mark.parametrize("extra, field", [
+    (["--refine", "5", "--knowledge", "exact"], "--refine"),
+    (["--refine", "-1", "--knowledge", "exact"], "--refine"),
+    (["--workers", "2"], "--workers"),
+    (["--inertia", "held"], "--inertia"),
+])
+def test_cli_design_refuses_flags_that_would_be_ignored(tmp_path, capsys, extra, field):
+    from flexjoint.cli import main
+
+    out = tmp_path / "d.toml"
+    assert main(["design", "--preset", "paper-tuned-v1", *extra, "--out", str(out)]) == 2
+    assert field in capsys.readouterr().err and not out.exists()

@@ -234,8 +234,20 @@ def test_suite_tuning_runs_each_candidate_on_the_same_suite_plants():
         assert ei.value.field == "plant.K"
 
 
-def test_cli_refuses_an_objective_with_suite_plants(tmp_path, capsys):
-    code = main(["tune", "--preset", "pd-v1", "--param", "controller.kp=2:40", "--suite-plants", "2",
-                 "--objective", "updates", "--seed", "0", "--out", str(tmp_path / "t")])
-    assert code == 2 and "--objective" in capsys.readouterr().err
+@pytest.mark.parametrize("extra, field", [
+    (["--suite-plants", "2", "--objective", "updates"], "--objective"),
+    (["--suite-plants", "2", "--spread", "0.3"], "--spread"),
+    (["--suite-seed", "3"], "--suite-seed"),
+])
+def test_cli_refuses_flags_that_do_not_go_with_suite_plants(tmp_path, capsys, extra, field):
+    code = main(["tune", "--preset", "pd-v1", "--param", "controller.kp=2:40", *extra,
+                 "--seed", "0", "--out", str(tmp_path / "t")])
+    assert code == 2 and field in capsys.readouterr().err
     assert not (tmp_path / "t").exists()
+
+
+def test_suite_tuning_refuses_an_objective_in_the_library_too():
+    with LocalExecutor(1) as ex, pytest.raises(ConfigError) as ei:
+        tune(cfg(), ["controller.kp=2:40"], ex, objective="updates", budget=10, popsize=5,
+             progress=False, suite_plants=2)
+    assert ei.value.field == "--objective"

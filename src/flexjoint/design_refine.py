@@ -9,7 +9,8 @@ nonlinear plant, saturation, the event trigger). The search:
   a factor :data:`SPAN` below and above the rule's values (the rule's choice is the start and a
   member of the first population, so the answer is never worse than the rule's);
 * minimises ``rms_z1`` subject to the suite's targets on the tail error and the update budget
-  (:data:`flexjoint.plant_suite.TARGETS`) and ``max |u| <= u_max``, on the scenario as given (its
+  (:data:`flexjoint.plant_suite.TARGETS`) and ``max |u| <= u_max`` (the constraint
+  :func:`~flexjoint.jobs.tune.tune` always adds), on the scenario as given (its
   reference and horizon);
 * has a fixed budget of candidate evaluations (one closed-loop run each) and a seed: the same
   inputs give the same constants.
@@ -75,6 +76,8 @@ def refine(cfg: Config, budget: int = 60, seed: int = 0, workers: int | None = N
     progress : bool
         Show the search's progress bar.
     """
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 10:
+        raise ConfigError("--refine", f"must be a number of runs >= 10 (got {budget!r})")
     kind = CONTROLLERS.name_of(cfg.controller)
     if kind != "etabtc":
         raise ConfigError("--refine", f"refines an ETABTC design (the controller is {kind!r})")

@@ -243,7 +243,8 @@ INERTIAS = ("held", "free")
 def equivalent_scenario(cfg: Config, j: int, s: JointScales, inertia: str = "free") -> Config:
     """Joint ``j``'s single-link equivalent (module docstring): the scenario the single-link rule sees.
 
-    Plant ``M = max M_jj``, ``L = 1``, ``g = max |g_j| / M``, the joint's
+    Plant ``M`` = the equivalent inertia of ``inertia`` (``"free"``, the default: the smallest
+    ``1/(M^-1)_jj``; ``"held"``: the largest ``M_jj``), ``L = 1``, ``g = max |g_j| / M``, the joint's
     ``K``, ``J``, ``B`` and viscous link friction; its reference about 0; the
     actuator limit ``u_max - |tau0|``; ``cfg``'s sim options; the single-link
     defaults elsewhere.
@@ -353,7 +354,7 @@ def add_cli_dispatch(subparsers) -> None:
     """
     p = subparsers.choices["design"]
     single = p.get_default("handler")
-    p.add_argument("--inertia", default="free", choices=INERTIAS,
+    p.add_argument("--inertia", default=None, choices=INERTIAS,
                    help="robots of several joints: each joint's equivalent link inertia, the smallest "
                         "1/(M^-1)_jj (free, default) or the largest M_jj (held) along the reference "
                         "(docs/multijoint.md)")
@@ -364,11 +365,16 @@ def add_cli_dispatch(subparsers) -> None:
         if not str(args.out).endswith(".toml"):
             raise ConfigError("--out", f"must be a .toml file name (got {args.out!r})")
         cfg = scenario_from_args(args)
+        if args.workers is not None and not args.refine:
+            raise ConfigError("--workers", "sets the processes of --refine; give --refine N too")
         if cfg.n_joints == 1:
+            if args.inertia is not None:
+                raise ConfigError("--inertia", "applies to robots of several joints (this plant has one)")
             return single(args)
         if args.refine:
             raise ConfigError("--refine", "refines a single-link design; a robot of several joints is "
                                           "designed per joint without it")
+        args.inertia = args.inertia or "free"
         return _cmd_design_joints(args, cfg)
 
     p.set_defaults(handler=handler)

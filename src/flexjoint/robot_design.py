@@ -484,6 +484,8 @@ def _cmd_design(args) -> int:
     if not str(out).endswith(".toml"):
         raise ConfigError("--out", f"must be a .toml file name (got {out!r})")
     cfg = scenario_from_args(args)
+    if isinstance(args.refine, bool) or args.refine < 0 or 0 < args.refine < 10:
+        raise ConfigError("--refine", f"must be 0 (off) or a number of runs >= 10 (got {args.refine})")
     if args.refine and args.knowledge != "exact":
         raise ConfigError("--refine", f"needs --knowledge exact: it tunes on the plant as given (got "
                                       f"--knowledge {args.knowledge})")
@@ -497,6 +499,8 @@ def _cmd_design(args) -> int:
               f"peak command {lp.peak_command:.3g} N m"
               + ("" if lp.meets else " (no candidate met every goal: least-violating one kept)"))
     if args.refine:
+        # the jobs machinery (process pool, scipy.optimize) only when --refine is asked for: design
+        # itself stays a few-second command
         from .design_refine import refine
 
         ref = refine(designed, budget=args.refine, seed=0, workers=args.workers)

@@ -255,7 +255,12 @@ class ControllerRuntime:
         self._bak[:] = self._st
 
     def derivative(self, t: float, x_meas: np.ndarray, xc: np.ndarray) -> np.ndarray:
-        """``xc'`` at time ``t`` for measurement ``x_meas`` and states ``xc`` (no memory update)."""
+        """``xc'`` at time ``t`` for measurement ``x_meas`` and states ``xc``.
+
+        No controller state or held value changes; the law may refresh its evaluation cache in
+        the runtime's memory (ETABTC's RBF norms, keyed by the measurement), which does not change
+        any later result.
+        """
         ws = new_workspace(xc.shape[0], self._diag.shape[0], self._nu)
         controller_derivative(self._ctrl, self._ref, t, np.ascontiguousarray(x_meas, dtype=float),
                               np.ascontiguousarray(xc, dtype=float), self._mem, ws)

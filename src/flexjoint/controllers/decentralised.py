@@ -173,6 +173,9 @@ class Decentralised(ControllerBase):
             self,
             joints=recs,
             shifted=self.shifted,
+            # scratch of _shifted (a joint's shifted measurement and reference row): overwritten
+            # before every use, so results do not depend on it; the compiled code holds the GIL
+            # (no nogil), so two runs of one process never write it at the same time
             xbuf=np.zeros(4),
             ybuf=np.zeros(N_DERIV),
             **op,

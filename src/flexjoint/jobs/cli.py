@@ -219,7 +219,7 @@ def add_cli(subparsers: Any) -> None:
     p.add_argument(
         "--spread",
         type=float,
-        default=0.2,
+        default=None,
         metavar="F",
         help="relative half-width of the robust K, J, B, M draws (default 0.2)",
     )
@@ -234,7 +234,7 @@ def add_cli(subparsers: Any) -> None:
     p.add_argument(
         "--suite-seed",
         type=int,
-        default=1,
+        default=None,
         metavar="S",
         help="seed of those plants (default 1; the suite report's plants are seed 0)",
     )
@@ -371,17 +371,23 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     return code
 
 
-def _objective(args: argparse.Namespace) -> str:
-    """``--objective``, default rms_z1; refused with ``--suite-plants`` (which sets its own)."""
-    if args.suite_plants and args.objective is not None:
-        raise ConfigError("--objective", "does not apply with --suite-plants (it minimises the plants "
-                                         "missing the suite's targets)")
-    return args.objective or "rms_z1"
+def _suite_flags(args: argparse.Namespace) -> None:
+    """The flags that do not go with ``--suite-plants`` (or only with it): one-line errors."""
+    if args.suite_plants:
+        if args.objective is not None:
+            raise ConfigError("--objective", "does not apply with --suite-plants (it minimises the plants "
+                                             "missing the suite's targets)")
+        if args.spread is not None:
+            raise ConfigError("--spread", "does not apply with --suite-plants (the suite's plants are drawn "
+                                          "from its family; --spread sets --robust draws)")
+    elif args.suite_seed is not None:
+        raise ConfigError("--suite-seed", "sets the plants of --suite-plants; give --suite-plants N too")
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     cfg, _ = _scenario(args)
     out = check_out_dir(args.out, kind="tune")
+    _suite_flags(args)  # before any worker starts
     with _executor(args) as ex:
         where = ex.describe()
         try:
@@ -389,17 +395,17 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                 cfg,
                 args.param,
                 ex,
-                objective=_objective(args),
+                objective=args.objective,
                 constraints=args.constraint,
                 budget=args.budget,
                 robust=args.robust,
-                spread=args.spread,
+                spread=0.2 if args.spread is None else args.spread,
                 seed=args.seed,
                 popsize=args.popsize,
                 batch_size=args.batch_size,
                 progress=not args.no_progress,
                 suite_plants=args.suite_plants,
-                suite_seed=args.suite_seed,
+                suite_seed=1 if args.suite_seed is None else args.suite_seed,
             )
         except RuntimeError as exc:  # a worker was lost: not bad input
             raise CLIError("tune", str(exc)) from None

@@ -517,7 +517,7 @@ def tune(
     params: Sequence[str],
     executor,
     *,
-    objective: str = "rms_z1",
+    objective: str | None = None,
     constraints: Sequence[str] = (),
     budget: int = 200,
     robust: int = 0,
@@ -539,9 +539,10 @@ def tune(
         ``KEY=lo:hi`` bounds of the tuned keys.
     executor : LocalExecutor or DaskExecutor
         Where the runs of each generation go.
-    objective : str
+    objective : str, optional
         Metric to minimise (``updates``, ``rms_z1``, ... of
-        :data:`flexjoint.metrics.METRIC_NAMES`).
+        :data:`flexjoint.metrics.METRIC_NAMES`; default ``rms_z1``). Not with
+        ``suite_plants``, which minimises the plants missing the suite's targets.
     constraints : sequence of str
         ``'metric<=value'`` / ``'metric>=value'``.
     budget : int
@@ -565,6 +566,10 @@ def tune(
     suite_seed : int
         Seed of those plants (>= 0; the suite report uses seed 0).
     """
+    if suite_plants and objective is not None:
+        raise ConfigError("--objective", "does not apply with --suite-plants (it minimises the plants "
+                                         "missing the suite's targets)")
+    objective = objective or "rms_z1"
     _check_settings(objective, seed, budget, robust, (suite_plants, suite_seed, len(constraints)))
     data = config_to_dict(base)
     specs_p = _parse_bounds(data, params)

@@ -395,7 +395,11 @@ def run_kernel(plant, ctrl, trig, sat, ref, opts, x0, noise, out, sizes, net, ch
 
 @njit(cache=True)
 def controller_derivative(ctrl, ref, t, xm, xc, mem, ws) -> None:
-    """``xc'`` into ``ws.dxc`` at ``t`` for measurement ``xm`` (no memory update; joint integration)."""
+    """``xc'`` into ``ws.dxc`` at ``t`` for measurement ``xm`` (joint integration).
+
+    No controller state changes; a law may refresh its evaluation cache in ``mem`` (ETABTC's RBF
+    norms, keyed by the measurement: the same results either way).
+    """
     ref_eval_vec(ref, t, ws.yd)
     ctrl_eval_vec(ctrl, t, xm, ws.yd, xc, mem, xc.shape[0] < 0, ws.dxc, ws.wdiag, ws.wu)  # runtime False
 
