@@ -17,7 +17,6 @@ import time
 import flexjoint as fj
 from flexjoint.design_refine import refine
 from flexjoint.plant_suite import meets_targets, published_plants
-from flexjoint.reference import SumOfSines
 from flexjoint.robot_design import design
 
 
@@ -37,11 +36,7 @@ def main() -> None:
     for sp in published_plants():
         if ids and sp.id not in ids:
             continue
-        base = fj.load_preset("paper-tuned-v1")
-        ref = SumOfSines(amplitudes=(0.5 * sp.reference_scale,) * 2, omegas=(1.0, 0.5))
-        base = base.replace(plant=sp.plant, reference=ref,
-                            saturation=base.saturation.__class__(kind="hard", u_max=sp.u_max))
-        designed = design(base, "exact")[0]
+        designed = design(sp.scenario(fj.load_preset("paper-tuned-v1"), saturation_kind="hard"), "exact")[0]
         before = fj.simulate(designed)
         t = time.perf_counter()
         refined = refine(designed, budget=args.budget, seed=0, workers=2)

@@ -39,7 +39,7 @@ the robot's own time scales along the scenario's reference (docs/multijoint.md,
   from the *robot's* exact inverse dynamics along ``q_d`` (q is a flat output,
   :func:`flexjoint.robots.elastic.flat_inputs`; it includes the coupling);
   the equivalent's own peak differs, so its torque-like constants are
-  rescaled by the ratio (:func:`torque_rescaled`).
+  rescaled by the ratio (:func:`flexjoint.robot_design.torque_scaled`).
 
 The design answers from these numbers alone (no simulation).
 """
@@ -51,17 +51,19 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .config import Config
+from .config import Config, dumps_config
 from .controllers.decentralised import Decentralised
 from .errors import ConfigError, check_choice
 from .feasibility import inverse_dynamics_along
+from .io import write_text_atomic
 from .plant import Friction, PlantParams
 from .reference import PerJoint, SumOfSines
-from .robot_design import KNOWLEDGE, DesignRule, design
+from .robot_design import KNOWLEDGE, DesignRule, design, design_scenario, torque_scaled
+from .robots.elastic import flat_inputs, rigid_terms
 from .saturation import Saturation
 from .triggers.actuators import PerActuator
 
-__all__ = ["JointScales", "JointDesign", "joint_scales", "equivalent_scenario", "torque_rescaled",
+__all__ = ["JointScales", "JointDesign", "joint_scales", "equivalent_scenario",
            "design_joints", "N_POINTS", "INERTIAS"]
 
 #: Points of the grid over ``[0, t_end]`` on which the reference's time scales are taken.
@@ -198,7 +200,6 @@ def joint_scales(cfg: Config, n_points: int = N_POINTS) -> tuple[JointScales, ..
     tuple of JointScales
         One per joint, in joint order.
     """
-    from .robots.elastic import flat_inputs, rigid_terms
 
     pl = _robot_plant(cfg)
     _sines(cfg)
@@ -264,18 +265,6 @@ def equivalent_scenario(cfg: Config, j: int, s: JointScales, inertia: str = "fre
                   sim=replace(cfg.sim, x0=(0.0, 0.0, 0.0, 0.0), x0_mode="given"))
 
 
-def torque_rescaled(controller, trigger, ratio: float):
-    """``(controller, trigger)`` with the rule's torque-like constants multiplied for a torque ``ratio``.
-
-    The single-link rule's invariance (:mod:`flexjoint.robot_design`): ``k4``
-    is chosen from the loop rates, not from the torque scale; ``sigma3`` scales
-    like ``sqrt(c)``; the trigger (54)'s ``eps_s``, ``a`` and ``a1`` like ``c``.
-    """
-    ctrl = replace(controller, sigma3=controller.sigma3 * math.sqrt(ratio))
-    trig = replace(trigger, eps_s=trigger.eps_s * ratio, a=trigger.a * ratio, a1=trigger.a1 * ratio)
-    return ctrl, trig
-
-
 def design_joints(cfg: Config, knowledge: str = "rough", antiwindup: str = "none",
                   n_points: int = N_POINTS, inertia: str = "free") -> tuple[Config, JointDesign]:
     """A complete decentralised ETABTC scenario for ``cfg``'s robot, each joint by the single-link rule.
@@ -325,7 +314,7 @@ def design_joints(cfg: Config, knowledge: str = "rough", antiwindup: str = "none
             ratio = s.peak_law_torque / float(np.abs(u_eq).max())
             if not (math.isfinite(ratio) and ratio > 0.0):
                 raise ConfigError("plant", f"joint {j + 1}: peak torque ratio {ratio!r} to its equivalent")
-            ctrl, trig = torque_rescaled(ctrl, trig, ratio)
+            ctrl, trig = torque_scaled(ctrl, trig, ratio)
         ctrls.append(ctrl)
         trigs.append(trig)
         rules.append(rule)
@@ -360,17 +349,13 @@ def add_cli_dispatch(subparsers) -> None:
                         "(docs/multijoint.md)")
 
     def handler(args) -> int:
-        from .cliargs import scenario_from_args
-
-        if not str(args.out).endswith(".toml"):
-            raise ConfigError("--out", f"must be a .toml file name (got {args.out!r})")
-        cfg = scenario_from_args(args)
+        cfg = design_scenario(args)
         if args.workers is not None and not args.refine:
             raise ConfigError("--workers", "sets the processes of --refine; give --refine N too")
         if cfg.n_joints == 1:
             if args.inertia is not None:
                 raise ConfigError("--inertia", "applies to robots of several joints (this plant has one)")
-            return single(args)
+            return single(args, cfg)
         if args.refine:
             raise ConfigError("--refine", "refines a single-link design; a robot of several joints is "
                                           "designed per joint without it")
@@ -381,9 +366,6 @@ def add_cli_dispatch(subparsers) -> None:
 
 
 def _cmd_design_joints(args, cfg: Config) -> int:
-    from .config import dumps_config
-    from .io import write_text_atomic
-
     designed, jd = design_joints(cfg, args.knowledge, antiwindup=args.antiwindup, inertia=args.inertia)
     write_text_atomic(args.out, dumps_config(designed))
     print(f"design {jd.knowledge}, per joint ({len(jd.scales)} joints):")

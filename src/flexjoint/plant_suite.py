@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -22,12 +22,14 @@ import numpy as np
 from .config import Config
 from .errors import ConfigError
 from .plant import Friction, PlantParams
+from .reference import SumOfSines, paper_reference
 
 __all__ = [
     "DEFAULT_SUITE",
     "TARGETS",
     "SuitePlant",
     "load_suite",
+    "suite_reference",
     "meets_targets",
     "published_plants",
     "random_plants",
@@ -81,6 +83,16 @@ class SuitePlant:
         """``J/(M L^2)``."""
         return self.plant.J / self.link_inertia
 
+    def scenario(self, cfg: Config, saturation_kind: str | None = None) -> Config:
+        """``cfg`` run on this plant: its plant, its ``u_max`` and the suite's reference.
+
+        The saturation keeps its kind unless ``saturation_kind`` is given; controller,
+        trigger and simulation options are ``cfg``'s.
+        """
+        kind = {"kind": saturation_kind} if saturation_kind else {}
+        sat = replace(cfg.saturation, u_max=self.u_max, **kind)
+        return cfg.replace(plant=self.plant, reference=suite_reference(self.reference_scale), saturation=sat)
+
 
 def load_suite(name: str = DEFAULT_SUITE) -> dict[str, Any]:
     """The suite definition ``name`` (a packaged suite id or a TOML path) as a dict."""
@@ -94,11 +106,16 @@ def load_suite(name: str = DEFAULT_SUITE) -> dict[str, Any]:
     return tomllib.loads(files[name].read_text())
 
 
+def suite_reference(scale: float = 1.0) -> SumOfSines:
+    """The paper's ``y_d`` (:func:`~flexjoint.reference.paper_reference`), amplitudes x ``scale``."""
+    ref = paper_reference()
+    return replace(ref, amplitudes=tuple(a * scale for a in ref.amplitudes))
+
+
 def _peak_torque(plant: PlantParams, scale: float, t_end: float) -> float:
     from .feasibility import inverse_dynamics_along
-    from .reference import SumOfSines
 
-    cfg = Config(plant=plant, reference=SumOfSines(amplitudes=(0.5 * scale, 0.5 * scale), omegas=(1.0, 0.5)))
+    cfg = Config(plant=plant, reference=suite_reference(scale))
     cfg = cfg.with_overrides({"sim.t_end": t_end})
     _, u, _, _ = inverse_dynamics_along(cfg)
     return float(np.abs(u).max())

@@ -44,9 +44,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numba import njit
 
-from .config import Config
+from .cliargs import scenario_from_args
+from .config import Config, dumps_config
 from .errors import ConfigError, check_choice
-from .feasibility import inverse_dynamics_along
+from .feasibility import check, inverse_dynamics_along
+from .io import write_text_atomic
 from .plant import PlantParams
 
 __all__ = [
@@ -56,6 +58,7 @@ __all__ = [
     "LoopChoice",
     "design",
     "torque_scale",
+    "torque_scaled",
     "loop_gains",
     "closed_loop_matrix",
     "choose_loops",
@@ -352,6 +355,18 @@ def choose_loops(plant: PlantParams, u_max: float, reference, hold: float, grid:
     return LoopChoice(g, rates, margin, hr, err, pk, False, es)
 
 
+def torque_scaled(controller, trigger, c: float):
+    """``(controller, trigger)`` with ETABTC's torque-like constants scaled for torques ``c`` times larger.
+
+    The rule's similarity (docs/robot.md, section 2): ``sigma3`` scales like ``sqrt(c)``, trigger
+    (54)'s ``eps_s``, ``a`` and ``a1`` like ``c``; ``k4`` is chosen from the loop rates, not here.
+    The per-joint design (:mod:`flexjoint.joint_design`) applies the same laws per joint.
+    """
+    ctrl = replace(controller, sigma3=controller.sigma3 * math.sqrt(c))
+    trig = replace(trigger, eps_s=trigger.eps_s * c, a=trigger.a * c, a1=trigger.a1 * c)
+    return ctrl, trig
+
+
 @dataclass(frozen=True)
 class DesignRule:
     """The constants the rule produced (for the docs, tests and the written scenario).
@@ -432,9 +447,9 @@ def design(
         loops = choose_loops(nom, cfg.saturation.u_max, cfg.reference, hold, grid)
         k1, k2, k3, k4, tau2, tau3, tau4 = loops.gains
         ctrl = replace(ctrl, k1=k1, k2=k2, k3=k3, k4=k4, tau=tau2, tau2=tau2, tau3=tau3, tau4=tau4,
-                       sigma1=SIGMA_OFF, sigma2=SIGMA_OFF, sigma3=SIGMA_OFF * math.sqrt(c))
-        trig = replace(trig, eps_s=trig.eps_s * c, a=trig.a * c, a1=trig.a1 * c,
-                       min_inter_event=hold * 1.0001)
+                       sigma1=SIGMA_OFF, sigma2=SIGMA_OFF, sigma3=SIGMA_OFF)
+        ctrl, trig = torque_scaled(ctrl, trig, c)
+        trig = replace(trig, min_inter_event=hold * 1.0001)
     if antiwindup != "none":
         ctrl = replace(ctrl, antiwindup=antiwindup, aw_u_max=cfg.saturation.u_max, aw_gain=1.0 / nom.J,
                        aw_c=(ctrl.k4 + nom.B) / nom.J)
@@ -474,16 +489,16 @@ def add_cli(subparsers) -> None:
     p.set_defaults(handler=_cmd_design)
 
 
-def _cmd_design(args) -> int:
-    from .cliargs import scenario_from_args
-    from .config import dumps_config
-    from .feasibility import check
-    from .io import write_text_atomic
+def design_scenario(args) -> Config:
+    """The scenario ``flexjoint design`` starts from, after checking ``--out`` (one link or several)."""
+    if not str(args.out).endswith(".toml"):
+        raise ConfigError("--out", f"must be a .toml file name (got {args.out!r})")
+    return scenario_from_args(args)
 
+
+def _cmd_design(args, cfg: Config | None = None) -> int:
     out = args.out
-    if not str(out).endswith(".toml"):
-        raise ConfigError("--out", f"must be a .toml file name (got {out!r})")
-    cfg = scenario_from_args(args)
+    cfg = design_scenario(args) if cfg is None else cfg
     if isinstance(args.refine, bool) or args.refine < 0 or 0 < args.refine < 10:
         raise ConfigError("--refine", f"must be 0 (off) or a number of runs >= 10 (got {args.refine})")
     if args.refine and args.knowledge != "exact":

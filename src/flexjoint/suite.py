@@ -67,10 +67,8 @@ _DESIGN_CACHE: dict[tuple, Config] = {}
 
 def _design_config(design: str, sp: SuitePlant, t_end: float) -> Config:
     from .presets import list_presets, load_preset
-    from .reference import SumOfSines
     from .robot_design import design as rule
 
-    ref = SumOfSines(amplitudes=(0.5 * sp.reference_scale,) * 2, omegas=(1.0, 0.5))
     level, *opts = design.split("+")
     if level in KNOWLEDGE_DESIGNS:
         bad = [o for o in opts if o not in DESIGN_OPTIONS]
@@ -78,9 +76,7 @@ def _design_config(design: str, sp: SuitePlant, t_end: float) -> Config:
             raise ConfigError("--design", f"bad option {'+'.join(bad or opts)!r} in {design!r}; "
                                           f"allowed: {', '.join('+' + o for o in DESIGN_OPTIONS)}")
         aw = next((o for o in opts if o in ("freeze", "auxiliary")), "")
-        base = load_preset("paper-tuned-v1", [f"sim.t_end={t_end}"])
-        base = base.replace(plant=sp.plant, reference=ref,
-                            saturation=base.saturation.__class__(kind="hard", u_max=sp.u_max))
+        base = sp.scenario(load_preset("paper-tuned-v1", [f"sim.t_end={t_end}"]), saturation_kind="hard")
         nominal = sp.nominal if level == "rough" else None
         key = (level, aw, sp.id, sp.plant, sp.nominal, sp.u_max, t_end)
         if key not in _DESIGN_CACHE:  # +noadapt/+adapt variants share the rule's loop choice
@@ -96,9 +92,7 @@ def _design_config(design: str, sp: SuitePlant, t_end: float) -> Config:
     if design not in list_presets():
         raise ConfigError("--design", f"unknown design {design!r}; use a preset id or one of "
                                       f"{', '.join(KNOWLEDGE_DESIGNS)}")
-    cfg = load_preset(design, [f"sim.t_end={t_end}"])
-    return cfg.replace(plant=sp.plant, reference=ref,
-                       saturation=cfg.saturation.__class__(kind=cfg.saturation.kind, u_max=sp.u_max))
+    return sp.scenario(load_preset(design, [f"sim.t_end={t_end}"]))
 
 
 def suite_job(designs: list[str], plants: list[SuitePlant], t_end: float = 20.0, info: dict | None = None):

@@ -50,7 +50,6 @@ lies inside the bounds.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import re
 from collections.abc import Sequence
@@ -66,7 +65,6 @@ from ..errors import ConfigError
 from ..io import atomic_file, write_json_atomic, write_text_atomic
 from ..metrics import METRIC_NAMES
 from ..plant_suite import TARGETS, meets_targets, random_plants
-from ..reference import SumOfSines
 from .design import (
     ParamSpec,
     RunSpec,
@@ -160,6 +158,15 @@ def parse_constraint(text: str) -> Constraint:
     return Constraint(name, op, value)
 
 
+def _summary(rows: Sequence[dict[str, Any]], means: dict[str, float]) -> dict[str, Any]:
+    """What every aggregate of a candidate's runs holds: counts, the metric ``means``, the
+    earliest end (s) and the first error."""
+    t_ends = [r["t_end"] for r in rows if r["t_end"] is not None]
+    errors = [r["error"] for r in rows if r["status"] == "error"]
+    return {"n_draws": len(rows), "n_diverged": sum(r["status"] == "diverged" for r in rows), **means,
+            "t_end_min": float(min(t_ends)) if t_ends else math.nan, "error": errors[0] if errors else None}
+
+
 def penalised(
     rows: Sequence[dict[str, Any]],
     objective: str,
@@ -173,18 +180,15 @@ def penalised(
     ``feasible``, ``objective`` (mean over draws), ``violation`` (sum of
     relative violations), ``n_diverged`` and the mean of every metric.
     """
-    statuses = [r["status"] for r in rows]
-    out: dict[str, Any] = {"n_draws": len(rows), "n_diverged": statuses.count("diverged")}
-    for m in METRIC_NAMES:
+    means = {}
+    for m in METRIC_NAMES:  # NaN unless every draw has the metric
         vals = [r[m] for r in rows if r[m] is not None]
-        out[m] = float(np.mean(vals)) if len(vals) == len(rows) and vals else math.nan
-    t_ends = [r["t_end"] for r in rows if r["t_end"] is not None]
-    out["t_end_min"] = float(min(t_ends)) if t_ends else math.nan
-    errors = [r["error"] for r in rows if r["status"] == "error"]
-    out["error"] = errors[0] if errors else None
+        means[m] = float(np.mean(vals)) if len(vals) == len(rows) and vals else math.nan
+    out = _summary(rows, means)
+    raised = any(r["status"] == "error" for r in rows)
     obj = out[objective]
     out["objective"] = obj
-    if errors:
+    if raised:
         out.update(status="error", feasible=False, violation=math.nan, F=PENALTY_ERROR)
         return out
     if out["n_diverged"]:
@@ -215,15 +219,12 @@ def suite_penalised(rows: Sequence[dict[str, Any]], u_maxes: Sequence[float]) ->
     (every plant meets the targets) and the mean of every metric over the runs
     that produced it.
     """
-    out: dict[str, Any] = {"n_draws": len(rows)}
-    for m in METRIC_NAMES:
+    means = {}
+    for m in METRIC_NAMES:  # over the runs that produced the metric
         vals = [r[m] for r in rows if r[m] is not None and math.isfinite(r[m])]
-        out[m] = float(np.mean(vals)) if vals else math.nan
-    errors = [r["error"] for r in rows if r["status"] == "error"]
-    out["error"] = errors[0] if errors else None
-    out["n_diverged"] = sum(r["status"] == "diverged" for r in rows)
-    t_ends = [r["t_end"] for r in rows if r["t_end"] is not None]
-    out["t_end_min"] = float(min(t_ends)) if t_ends else math.nan
+        means[m] = float(np.mean(vals)) if vals else math.nan
+    out = _summary(rows, means)
+    raised = any(r["status"] == "error" for r in rows)
     meets, shortfall = 0, 0.0
     for r, u_max in zip(rows, u_maxes, strict=True):
         if meets_targets(r, u_max):
@@ -238,9 +239,9 @@ def suite_penalised(rows: Sequence[dict[str, Any]], u_maxes: Sequence[float]) ->
     out["n_meets"] = meets
     out["objective"] = len(rows) - meets
     out["violation"] = shortfall / max(1, len(rows))
-    out["status"] = "error" if errors else "ok"
+    out["status"] = "error" if raised else "ok"
     out["feasible"] = meets == len(rows)
-    out["F"] = PENALTY_ERROR if errors else (len(rows) - meets) + out["violation"]
+    out["F"] = PENALTY_ERROR if raised else (len(rows) - meets) + out["violation"]
     return out
 
 
@@ -440,19 +441,16 @@ def _robust_draws(base: Config, keys: Sequence[str], robust: int, spread: float,
 def _suite_draws(base: Config, n: int, suite_seed: int) -> tuple[list[Any], list[float]]:
     """Step 4 of suite tuning: ``n`` random suite plants as draws, and their ``u_max`` (N m).
 
-    Each draw replaces the base's plant, its actuator limit and its reference by the suite
-    plant's (:func:`flexjoint.plant_suite.random_plants`; the suite's sum of sines scaled by the
-    plant's ``reference_scale``), the same way ``flexjoint suite`` runs a design on it.
+    Each draw is the base put on the suite plant (:meth:`flexjoint.plant_suite.SuitePlant.scenario`:
+    its plant, ``u_max`` and the suite's reference), the same way ``flexjoint suite`` runs a
+    design on it.
     """
     if base.n_joints != 1:
         raise ConfigError("--suite-plants", "tunes single-link scenarios (the suite's plants); "
                                             f"this one has {base.n_joints} joints")
     draws, u_maxes = [], []
     for j, sp in enumerate(random_plants(n, suite_seed)):
-        ref = SumOfSines(amplitudes=(0.5 * sp.reference_scale,) * 2, omegas=(1.0, 0.5))
-        cfg = base.replace(plant=sp.plant, reference=ref,
-                           saturation=dataclasses.replace(base.saturation, u_max=sp.u_max))
-        d = config_to_dict(cfg)
+        d = config_to_dict(sp.scenario(base))
         draws.append((run_seed(suite_seed, j), {k: d[k] for k in ("plant", "saturation", "reference")}))
         u_maxes.append(sp.u_max)
     return draws, u_maxes
