@@ -9,9 +9,12 @@ output is not fed back). In interleaved batches of the same run, two references:
 
 * ``bound``: the one compiled call ``step_raw`` makes
   (:func:`flexjoint.sim.bound.bound_step`: measurement check, sample, step guard,
-  the records held by a StructRef); ``step_raw`` minus this is the Python around it;
+  the records held by a StructRef), called through its compiled entry point
+  (:func:`flexjoint.sim.bound.step_entry`); ``step_raw`` minus this is the Python around it;
+* ``dispatched``: the same function called through numba's dispatcher, as ``step_raw``
+  did before (which types every argument on every call, the StructRef in Python);
 * ``unbound``: the compiled sample called with its records and buffers as
-  arguments, as ``step_raw`` did before (unboxing every record on every call; no
+  arguments, as ``step_raw`` did before that (unboxing every record on every call; no
   checks, no guard), for the ratio.
 
 Target: <= 5 us per sample (issue 8).
@@ -38,9 +41,21 @@ from flexjoint.stepper import ControllerRuntime
 
 
 def _bound(rt: ControllerRuntime):
-    """``x -> bound_step(...)`` on ``rt``'s bound sample (advances ``rt.k`` like step_raw)."""
+    """``x -> bound_step's entry point(...)`` on ``rt``'s bound sample (advances ``rt.k`` like step_raw)."""
+    entry, b = rt._step, rt._bound_sample
+
     def call(x):
-        bound_step(rt._bound_sample, x, rt.k, True)
+        entry(b, x, rt.k, True)
+        rt.k += 1
+    return call
+
+
+def _dispatched(rt: ControllerRuntime):
+    """``x -> bound_step(...)`` through numba's dispatcher (the former step_raw's call)."""
+    b = rt._bound_sample
+
+    def call(x):
+        bound_step(b, x, rt.k, True)
         rt.k += 1
     return call
 
@@ -62,8 +77,8 @@ def _unbound(rt: ControllerRuntime):
 def per_call(rt: ControllerRuntime, xs: list[np.ndarray], method: str) -> float:
     """Time per call of one batch of ``method`` over ``xs``, in seconds."""
     rt.reset(xs[0])
-    f = {"bound": _bound, "unbound": _unbound}[method](rt) if method in ("bound", "unbound") \
-        else getattr(rt, method)
+    refs = {"bound": _bound, "dispatched": _dispatched, "unbound": _unbound}
+    f = refs[method](rt) if method in refs else getattr(rt, method)
     t0 = time.perf_counter()
     for x in xs:
         f(x)
@@ -85,11 +100,12 @@ def main() -> None:
         rt.reset(xs[0])
         rt.step_raw(xs[0])  # compile / load the cache
         rt.step(xs[0])
-        times = {m: np.inf for m in ("unbound", "bound", "step_raw", "step")}
+        times = {m: np.inf for m in ("unbound", "dispatched", "bound", "step_raw", "step")}
         for _ in range(args.repeat):  # interleaved batches; the best of each is kept
             for m in times:
                 times[m] = min(times[m], per_call(rt, xs, m))
-        old, bare, raw, obj = (times[m] * 1e6 for m in ("unbound", "bound", "step_raw", "step"))
+        old, disp, bare, raw, obj = (times[m] * 1e6 for m in ("unbound", "dispatched", "bound", "step_raw",
+                                                               "step"))
         rt.reset(xs[0])
         for x in xs:
             rt.step_raw(x)
@@ -98,7 +114,8 @@ def main() -> None:
               f"states finite: {finite}\n"
               f"  step_raw {raw:.2f} us, step {obj:.2f} us per sample [target <= 5 us]\n"
               f"  bound compiled call {bare:.2f} us (Python around it +{raw - bare:.2f} us); "
-              f"unbound compiled sample {old:.2f} us: bound/unbound {bare / old:.2f}")
+              f"the same through numba's dispatcher {disp:.2f} us: bound/dispatched {bare / disp:.2f}\n"
+              f"  unbound compiled sample {old:.2f} us: bound/unbound {bare / old:.2f}")
 
 
 if __name__ == "__main__":

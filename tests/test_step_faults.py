@@ -102,7 +102,11 @@ def test_bad_measurement_is_refused_and_changes_nothing(name, bad, reason):
 
 
 def test_real_sequences_of_other_types_are_accepted():
-    """A list, a tuple, ints, float32 and a strided view are real vectors: same output as float64."""
+    """A list, a tuple, ints, float32, a strided, read-only or unaligned view are real vectors: same output.
+
+    (The step's compiled function is called without numba's type checks: a float64 vector that is
+    not C-contiguous, aligned and writeable must take the checked copy, or it is read wrongly.)
+    """
     cfg = CFGS["pd-v1"]
     x = np.array([0.5, 1.0, 0.25, -2.0])  # exactly representable in float32 and as a list
     ref = ControllerRuntime(cfg)
@@ -110,7 +114,13 @@ def test_real_sequences_of_other_types_are_accepted():
     want = ref.step(x)
     wide = np.zeros((4, 2))
     wide[:, 0] = x
-    for form in (x.tolist(), tuple(x.tolist()), x.astype(np.float32), wide[:, 0], x.astype(">f8")):
+    frozen = x.copy()
+    frozen.flags.writeable = False
+    unaligned = np.frombuffer(bytearray(8 * 4 + 1), dtype=np.float64, offset=1, count=4)
+    unaligned[:] = x
+    assert not unaligned.flags.aligned and unaligned.flags.c_contiguous
+    for form in (x.tolist(), tuple(x.tolist()), x.astype(np.float32), wide[:, 0], x.astype(">f8"), frozen,
+                 unaligned):
         rt = ControllerRuntime(cfg)
         rt.reset(form)
         assert rt.step(form) == want

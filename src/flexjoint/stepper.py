@@ -62,7 +62,7 @@ from .config import Config
 from .controllers.base import MAX_DIAG
 from .errors import ConfigError, MeasurementError, check_choice
 from .reference import N_DERIV
-from .sim.bound import STEP_BAD_INPUT, STEP_OK, bind, bound_step
+from .sim.bound import STEP_BAD_INPUT, STEP_OK, bind, step_entry
 from .sim.engine import (
     Workspace,
     controller_derivative,
@@ -79,6 +79,7 @@ FAULT_POLICIES = ("raise", "hold")
 
 _F64 = np.dtype(np.float64)
 _ND = np.ndarray
+_new_tuple = tuple.__new__
 
 
 class StepOutput(NamedTuple):
@@ -192,10 +193,13 @@ class ControllerRuntime:
         self._bound_sample = bind(self._ctrl, self._trig, self._ref, self._sat, self.sample_period,
                                   self._m, self._h, self._bound, self._xm, self._xc, self._mem,
                                   self._ts, self._hold, self._ws, self._st, self._bak, self._ncheck)
+        # bound_step's compiled function for this record type, called without numba's dispatch
+        # (which types the StructRef in Python on every call); step_raw checks the measurement first
+        self._step = step_entry(self._bound_sample)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for name in ("_xc", "_mem", "_ts", "_hold", "_diag", "_ws", "_bound_sample"):
+        for name in ("_xc", "_mem", "_ts", "_hold", "_diag", "_ws", "_bound_sample", "_step"):
             del state[name]  # views and what holds them: rebuilt from _st
         state.pop("step_raw", None)  # the bound method of several actuators: bound again
         return state
@@ -319,12 +323,14 @@ class ControllerRuntime:
             Under ``on_fault="raise"``, for a refused measurement (module
             docstring); the runtime is left exactly as before the call.
         """
-        t = self.t
+        t = self.k * self._m * self._h  # self.t, before the sample advances k
         u_hat, u_c, cause = self.step_raw(x_meas)
         if self._nu > 1:
             return StepOutput(t, u_hat, u_c, bool(np.any(cause != 0)), tuple(CAUSES[c] for c in cause),
                               self.last_fault)
-        return StepOutput(t, u_hat, float(u_c), cause != 0, CAUSES[cause], self.last_fault)
+        # the tuple built directly: StepOutput(...) goes through the named tuple's Python __new__
+        # (about 0.35 us of a 5 us sample); u_c is already a float (bound_step, _held)
+        return _new_tuple(StepOutput, (t, u_hat, u_c, cause != 0, CAUSES[cause], self.last_fault))
 
     def step_raw(self, x_meas: np.ndarray, *, advance: bool = True) -> tuple[float, float, int]:
         """Like :meth:`step` without building an object: ``(u_hat, u_c, cause code)``.
@@ -340,10 +346,12 @@ class ControllerRuntime:
         if not self._ready:
             raise ConfigError("x0", "call reset(x0) before the first step (it initialises the filters)")
         x = x_meas
-        # one compiled call checks the measurement, takes the sample and guards the state
-        # (flexjoint.sim.bound); a measurement of the wrong type or shape never gets there
-        if type(x) is _ND and x.dtype is _F64 and x.shape == self._shape:
-            status, _, u_hat, u_c, cause = bound_step(self._bound_sample, x, self.k, advance)
+        # one compiled call checks the measurement's values, takes the sample and guards the state
+        # (flexjoint.sim.bound). It is called without numba's type checks (flexjoint.sim.bound.step_entry),
+        # so only what is exactly its type gets there: a float64 vector of the state size, C-contiguous,
+        # aligned, writeable (flags.carray); anything else goes through _check_measurement (a checked copy)
+        if type(x) is _ND and x.dtype is _F64 and x.shape == self._shape and x.flags.carray:
+            status, _, u_hat, u_c, cause = self._step(self._bound_sample, x, self.k, advance)
         else:
             status = STEP_BAD_INPUT
         if status == STEP_BAD_INPUT:
@@ -353,7 +361,7 @@ class ControllerRuntime:
                 if self._hold_on_fault:
                     return self._held(err)
                 raise
-            status, _, u_hat, u_c, cause = bound_step(self._bound_sample, x, self.k, advance)
+            status, _, u_hat, u_c, cause = self._step(self._bound_sample, x, self.k, advance)
         if status == STEP_OK:
             self.k += 1
             self.last_fault = None

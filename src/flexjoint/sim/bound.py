@@ -16,7 +16,9 @@ computed as the engine computes it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
+import numba
 from numba import njit
 from numba.core import types
 from numba.experimental import structref
@@ -24,7 +26,8 @@ from numba.experimental import structref
 from .._numba_cache import entry_point
 from .engine import controller_sample
 
-__all__ = ["Bound", "bind", "bound_step", "STEP_OK", "STEP_BAD_INPUT", "STEP_BAD_OUTPUT"]
+__all__ = ["Bound", "bind", "bound_step", "step_entry", "MEASUREMENT", "STEP_OK", "STEP_BAD_INPUT",
+           "STEP_BAD_OUTPUT"]
 
 #: :func:`bound_step` status: the sample was taken.
 STEP_OK = 0
@@ -107,3 +110,22 @@ def bound_step(b, x, k, advance):
 # engine uses too (flexjoint._numba_cache.entry_point)
 bind = entry_point(bind)
 bound_step = entry_point(bound_step)
+
+#: numba type of the measurement :func:`step_entry`'s function takes: a float64 vector, C-contiguous,
+#: aligned and writeable (what ``numba.typeof`` gives a plain ``np.zeros(n)``).
+MEASUREMENT = types.Array(types.float64, 1, "C")
+
+
+def step_entry(b: Bound) -> Callable:
+    """:func:`bound_step` compiled for ``b``'s type: the function, called without numba's dispatch.
+
+    A call through the dispatcher first types every argument to pick the compiled version; a
+    StructRef is typed in Python (numba's ``typeof`` fallback, not its C fast path), which cost
+    about 1.8 us of a 4.4 us ETABTC sample (docs/performance.md, "Step API"). The function
+    returned here is numba's compiled entry point for the one signature
+    ``(type of b, MEASUREMENT, int64, bool)`` (loaded from the cache or compiled, as a first
+    dispatched call would): it converts its arguments but checks none of their numba types, so
+    the caller must pass ``b`` itself, a measurement that is exactly :data:`MEASUREMENT` and of
+    ``b``'s state size (:mod:`flexjoint.stepper` checks both before every call), an int and a bool.
+    """
+    return bound_step.compile((numba.typeof(b), MEASUREMENT, types.int64, types.boolean))
