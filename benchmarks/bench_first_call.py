@@ -18,8 +18,18 @@ is timed by a second, warm call in the same process, outside the command's total
 
 References measured in the same run, each in a fresh process, are printed beside the
 absolute times (the machine is shared, so only ratios taken side by side compare):
-``python -c pass`` (interpreter start-up), ``python -c "import numba"`` and the
-compilation of a trivial ``@njit`` function with an empty cache.
+``python -c pass`` (interpreter start-up), ``python -c "import numba"``, the
+compilation of a trivial ``@njit`` function with an empty cache, and [F], the floor
+of any cached numba program: a process that imports numba and calls a trivial
+``@njit(cache=True)`` function loaded from a warm cache (numba's first call in a
+process installs its typing and lowering registries, and its BLAS check imports
+``scipy.linalg`` when scipy is installed).
+
+The children write and read Python's bytecode cache (``.pyc``) as an installed
+package does, in a folder of their own (``PYTHONPYCACHEPREFIX``, so no tree is
+written into), even where the environment sets ``PYTHONDONTWRITEBYTECODE``: without
+it every module of flexjoint is compiled from source at each start (about 0.3 s
+here). ``--no-pyc`` keeps the environment as it is.
 
 Targets (issue 8): first call with an empty cache at most 10 s, with the cache at most
 0.5 s.
@@ -27,7 +37,8 @@ Targets (issue 8): first call with an empty cache at most 10 s, with the cache a
 Usage::
 
     nice .venv/bin/python benchmarks/bench_first_call.py [--preset paper-tuned-v1] [--repeat 3]
-        [--cold 1] [--events]
+        [--cold 1] [--events] [--no-pyc]
+    nice .venv/bin/python benchmarks/bench_first_call.py --vs <older tree>/src [--cached] [--rounds 2]
 """
 
 from __future__ import annotations
@@ -72,6 +83,20 @@ def f(x):
 t0 = time.perf_counter()
 f(1.0)
 print(time.perf_counter() - t0)
+"""
+
+#: [F]: a trivial cached njit function called after ``import numba`` (the module written by main()).
+FLOOR = """
+import sys
+sys.path.insert(0, {folder!r})
+import triv
+triv.f(1.0)
+"""
+FLOOR_MODULE = """
+from numba import njit
+@njit(cache=True)
+def f(x):
+    return x + 1.0
 """
 
 #: The driver of ``flexjoint simulate``: runs ``flexjoint.cli.main(argv)`` with phase timers.
@@ -165,10 +190,15 @@ def run_py(code: str, env: dict | None = None, args: tuple[str, ...] = ()) -> tu
 
 #: ``--src``: the flexjoint sources the children import (default: the installed package / PYTHONPATH)
 SRC: list[str] = []
+#: The children's bytecode folder (``PYTHONPYCACHEPREFIX``); empty with ``--no-pyc``.
+PYC: list[str] = []
 
 
 def env_with(cache: str | None = None) -> dict:
     env = dict(os.environ)
+    if PYC:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = PYC[0]
     if cache is not None:
         env["NUMBA_CACHE_DIR"] = cache
     if SRC:
@@ -199,24 +229,40 @@ fj.simulate(fj.load_preset({preset!r}, {{"sim.t_end": 0.01}}))
 """
 
 
-def alternate(preset: str, other: str, rounds: int) -> None:
-    """``--vs``: the library's first call, empty cache, alternating this tree and ``other``."""
+def alternate(preset: str, other: str, rounds: int, cached: bool = False) -> None:
+    """``--vs``: the first call alternating this tree and ``other``, best of ``rounds`` each.
+
+    By default the library's first call with an empty cache; with ``cached``, ``flexjoint simulate``
+    as a user runs it (:func:`plain_cmd`) with each tree's cache warm.
+    """
     trees = {"this": SRC[0] if SRC else None, "other": os.path.abspath(other)}
     rows: dict[str, list[tuple[float, float]]] = {k: [] for k in trees}
-    print(f"first call with an empty cache, fj.simulate({preset}, t_end = 0.01 s), alternating "
-          f"(this = {trees['this'] or 'PYTHONPATH'}, other = {trees['other']}):")
-    for r in range(rounds):
-        for name, src in trees.items():
-            SRC[:] = [src] if src else []
-            with tempfile.TemporaryDirectory() as tmp:
-                _, wall, cpu = run_py(FIRST_SIM.format(preset=preset), env_with(tmp))
-            rows[name].append((cpu, wall))
-            print(f"  round {r + 1} {name:<5} {cpu:7.2f} s CPU {wall:7.2f} s wall (load {load()})",
-                  flush=True)
+    what = (f"flexjoint simulate --preset {preset} --no-figures, cache warm" if cached else
+            f"first call with an empty cache, fj.simulate({preset}, t_end = 0.01 s)")
+    print(f"{what}, alternating (this = {trees['this'] or 'PYTHONPATH'}, other = {trees['other']}; "
+          f"bytecode cache {'on' if PYC else 'as the environment says'}):")
+    with tempfile.TemporaryDirectory() as work:
+        caches = {name: os.path.join(work, name) for name in trees}
+        if cached:
+            for name, src in trees.items():  # warm each tree's cache (and its bytecode)
+                SRC[:] = [src] if src else []
+                plain_cmd(preset, caches[name], os.path.join(work, f"warm-{name}"))
+        for r in range(rounds):
+            for name, src in trees.items():
+                SRC[:] = [src] if src else []
+                if cached:
+                    d = plain_cmd(preset, caches[name], os.path.join(work, f"out-{name}-{r}"))
+                    cpu, wall = d["cpu"], d["wall"]
+                else:
+                    with tempfile.TemporaryDirectory() as tmp:
+                        _, wall, cpu = run_py(FIRST_SIM.format(preset=preset), env_with(tmp))
+                rows[name].append((cpu, wall))
+                print(f"  round {r + 1} {name:<5} {cpu:7.3f} s CPU {wall:7.3f} s wall (load {load()})",
+                      flush=True)
     c_this, w_this = (min(v) for v in zip(*rows["this"], strict=True))
     c_other, w_other = (min(v) for v in zip(*rows["other"], strict=True))
-    print(f"  best: this {c_this:.2f} s CPU / {w_this:.2f} s wall, other {c_other:.2f} s CPU / "
-          f"{w_other:.2f} s wall; this/other {c_this / c_other:.3f} CPU, {w_this / w_other:.3f} wall")
+    print(f"  best: this {c_this:.3f} s CPU / {w_this:.3f} s wall, other {c_other:.3f} s CPU / "
+          f"{w_other:.3f} s wall; this/other {c_this / c_other:.3f} CPU, {w_this / w_other:.3f} wall")
 
 
 def plain_cmd(preset: str, cache: str, out: str) -> dict:
@@ -237,15 +283,32 @@ def main() -> None:
     ap.add_argument("--vs", metavar="OTHER_SRC",
                     help="only compare the empty-cache first call with another tree's src, alternating")
     ap.add_argument("--rounds", type=int, default=2, help="rounds of --vs")
+    ap.add_argument("--cached", action="store_true",
+                    help="with --vs: the cached flexjoint simulate command instead of the empty-cache call")
+    ap.add_argument("--no-pyc", action="store_true",
+                    help="children inherit the environment's bytecode settings (PYTHONDONTWRITEBYTECODE)")
     args = ap.parse_args()
     if args.src:
         SRC.append(os.path.abspath(args.src))
+    with tempfile.TemporaryDirectory() as pyc:
+        if not args.no_pyc:
+            PYC.append(pyc)
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
+    """Everything main() measures, with the bytecode settings in place."""
     if args.vs:
-        alternate(args.preset, args.vs, args.rounds)
+        alternate(args.preset, args.vs, args.rounds, args.cached)
         return
 
-    probe = run_py("import flexjoint; print(flexjoint.__file__)")[0].strip()
+    # also writes the children's bytecode (PYC) of everything the commands import
+    probe = run_py("import flexjoint, flexjoint.cli, scipy.linalg, pyarrow.parquet; print(flexjoint.__file__)"
+                   )[0].strip()
     print(f"flexjoint from {probe}")
+    print("bytecode cache: " + ("on (PYTHONPYCACHEPREFIX, a temporary folder)" if PYC else
+                                f"as the environment says (PYTHONDONTWRITEBYTECODE="
+                                f"{os.environ.get('PYTHONDONTWRITEBYTECODE', '')!r})"))
     print(f"python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPUs; "
           f"load average {load()} at the start (wall times inflate when the load exceeds the CPUs; "
           "CPU seconds of the child are given too)")
@@ -256,11 +319,20 @@ def main() -> None:
     ref_numba = best([dict(zip(("wall", "cpu"), run_py("import numba")[1:], strict=True))
                       for _ in range(args.repeat)])
     ref_njit = min(float(run_py(TRIVIAL_NJIT)[0]) for _ in range(args.repeat))
+    with tempfile.TemporaryDirectory() as folder:
+        with open(os.path.join(folder, "triv.py"), "w") as f:
+            f.write(FLOOR_MODULE)
+        floor_env = env_with(os.path.join(folder, "cache"))
+        run_py(FLOOR.format(folder=folder), floor_env)  # compiles into the cache
+        ref_floor = best([dict(zip(("wall", "cpu"), run_py(FLOOR.format(folder=folder), floor_env)[1:],
+                                   strict=True)) for _ in range(args.repeat)])
     print(f"\nreferences (fresh processes, best of {args.repeat}; load {load()}):")
     print(f"  python -c pass                    {ref_pass['wall']:7.3f} s wall {ref_pass['cpu']:7.3f} s CPU")
     print(f"  python -c 'import numba'  [R]     {ref_numba['wall']:7.3f} s wall "
           f"{ref_numba['cpu']:7.3f} s CPU")
     print(f"  trivial @njit compile             {ref_njit:7.3f} s  [J]")
+    print(f"  import numba + a cached @njit call {ref_floor['wall']:6.3f} s wall "
+          f"{ref_floor['cpu']:7.3f} s CPU  [F]")
     R, J = ref_numba["wall"], ref_njit
 
     # ---- (a) imports ------------------------------------------------------
@@ -327,6 +399,8 @@ def main() -> None:
     print(f"\n(c') {cmd} as a user runs it (no driver), cache warm (best of {len(plain)}; "
           f"load {p['load']}): {p['wall']:.3f} s wall ({p['wall'] / R:.2f} R), {p['cpu']:.3f} s CPU   "
           "[target <= 0.5 s]")
+    print(f"     above the floor [F]: {p['wall'] - ref_floor['wall']:.3f} s wall, "
+          f"{p['cpu'] - ref_floor['cpu']:.3f} s CPU")
     print(f"\nR = python -c 'import numba' {R:.3f} s; J = trivial njit compile {J:.3f} s (same run); "
           f"load average at the end {load()}")
 
