@@ -100,6 +100,7 @@ def main() -> None:
         rt.reset(xs[0])
         rt.step_raw(xs[0])  # compile / load the cache
         rt.step(xs[0])
+        bound_step(rt._bound_sample, xs[0], 1, True)  # the dispatched reference: its own compilation
         times = {m: np.inf for m in ("unbound", "dispatched", "bound", "step_raw", "step")}
         for _ in range(args.repeat):  # interleaved batches; the best of each is kept
             for m in times:

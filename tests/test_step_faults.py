@@ -104,8 +104,8 @@ def test_bad_measurement_is_refused_and_changes_nothing(name, bad, reason):
 def test_real_sequences_of_other_types_are_accepted():
     """A list, a tuple, ints, float32, a strided, read-only or unaligned view are real vectors: same output.
 
-    (The step's compiled function is called without numba's type checks: a float64 vector that is
-    not C-contiguous, aligned and writeable must take the checked copy, or it is read wrongly.)
+    (The step's compiled function is called without numba's type checks, typed for any strides: a
+    float64 view that is strided, read-only or unaligned must be read as such.)
     """
     cfg = CFGS["pd-v1"]
     x = np.array([0.5, 1.0, 0.25, -2.0])  # exactly representable in float32 and as a list

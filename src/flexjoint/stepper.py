@@ -348,9 +348,9 @@ class ControllerRuntime:
         x = x_meas
         # one compiled call checks the measurement's values, takes the sample and guards the state
         # (flexjoint.sim.bound). It is called without numba's type checks (flexjoint.sim.bound.step_entry),
-        # so only what is exactly its type gets there: a float64 vector of the state size, C-contiguous,
-        # aligned, writeable (flags.carray); anything else goes through _check_measurement (a checked copy)
-        if type(x) is _ND and x.dtype is _F64 and x.shape == self._shape and x.flags.carray:
+        # so only what is exactly its type gets there: an ndarray of native float64 of the state's shape
+        # (any strides); anything else goes through _check_measurement (a checked copy)
+        if type(x) is _ND and x.dtype is _F64 and x.shape == self._shape:
             status, _, u_hat, u_c, cause = self._step(self._bound_sample, x, self.k, advance)
         else:
             status = STEP_BAD_INPUT

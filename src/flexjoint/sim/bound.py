@@ -111,9 +111,9 @@ def bound_step(b, x, k, advance):
 bind = entry_point(bind)
 bound_step = entry_point(bound_step)
 
-#: numba type of the measurement :func:`step_entry`'s function takes: a float64 vector, C-contiguous,
-#: aligned and writeable (what ``numba.typeof`` gives a plain ``np.zeros(n)``).
-MEASUREMENT = types.Array(types.float64, 1, "C")
+#: numba type of the measurement :func:`step_entry`'s function takes: any vector of native float64
+#: (``np.dtype(np.float64)``), strided or not, read-only or not, aligned or not (it is only read).
+MEASUREMENT = types.Array(types.float64, 1, "A", readonly=True, aligned=False)
 
 
 def step_entry(b: Bound) -> Callable:
@@ -125,7 +125,8 @@ def step_entry(b: Bound) -> Callable:
     returned here is numba's compiled entry point for the one signature
     ``(type of b, MEASUREMENT, int64, bool)`` (loaded from the cache or compiled, as a first
     dispatched call would): it converts its arguments but checks none of their numba types, so
-    the caller must pass ``b`` itself, a measurement that is exactly :data:`MEASUREMENT` and of
-    ``b``'s state size (:mod:`flexjoint.stepper` checks both before every call), an int and a bool.
+    the caller must pass ``b`` itself, a measurement that is a :class:`numpy.ndarray` of
+    :data:`MEASUREMENT` (one dimension, native float64) and of ``b``'s state size
+    (:mod:`flexjoint.stepper` checks these before every call), an int and a bool.
     """
     return bound_step.compile((numba.typeof(b), MEASUREMENT, types.int64, types.boolean))
