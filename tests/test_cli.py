@@ -318,6 +318,21 @@ def test_help_and_version(capsys):
     assert __version__ in capsys.readouterr().out
 
 
+def test_only_the_command_itself_freezes_the_collector(capsys, monkeypatch):
+    """``main()`` as the process's command freezes the GC's objects (fast exit); ``main([...])`` does not."""
+    import gc
+
+    gc.unfreeze()
+    try:
+        assert main(["--version"]) == 0
+        assert gc.get_freeze_count() == 0  # a call from Python: the caller's process goes on
+        monkeypatch.setattr(sys, "argv", ["flexjoint", "--version"])
+        assert main() == 0
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+
+
 def test_keyboard_interrupt_exit_130(tmp_path, capsys, monkeypatch):
     import flexjoint.sim
 
