@@ -63,10 +63,11 @@ def _assert_joint_equals(res: fj.SimResult, i: int, single: fj.SimResult) -> Non
     assert np.array_equal(res.yd[:, i], single.yd), "reference"
     for name in ("u_hat", "u_c", "u", "cause"):
         assert np.array_equal(getattr(res, name)[:, i], getattr(single, name)), name
-    nc = single.xc.shape[1]
-    assert np.array_equal(res.xc[:, i * nc:(i + 1) * nc], single.xc), "controller states"
-    nd = single.diag.shape[1]
-    assert np.array_equal(res.diag[:, i * nd:(i + 1) * nd], single.diag), "diagnostics"
+    # joint i's columns are those named j<i+1>.<name> (the joints' laws may differ in size)
+    xc_cols = [k for k, name in enumerate(res.xc_names) if name.startswith(f"j{i + 1}.")]
+    assert np.array_equal(res.xc[:, xc_cols], single.xc), "controller states"
+    diag_cols = [k for k, name in enumerate(res.diag_names) if name.startswith(f"j{i + 1}.")]
+    assert np.array_equal(res.diag[:, diag_cols], single.diag), "diagnostics"
     for key, value in single.metrics.items():
         got = res.metrics[f"{key}_j{i + 1}"]
         assert got == value or (got != got and value != value), key
@@ -120,6 +121,29 @@ def test_vector_trigger_sends_every_actuator_at_each_transmission():
     # half the busier joint's own count (here 21 against 2 and 21), not more than both together
     assert tx > max(per.metrics["updates_j1"], per.metrics["updates_j2"]) // 2
     assert vec.metrics["updates"] <= per.metrics["updates"]
+
+
+def test_mixed_kinds_per_joint_reproduce_each_single_link_run():
+    """Joint 1: ETABTC, trigger (54), the paper's sines; joint 2: PD + gravity, periodic, a smooth step.
+
+    The composites then hold records of different types (a heterogeneous tuple, looped over with
+    ``literal_unroll``); each joint must still be exactly its own single-link run.
+    """
+    a = _single()
+    b = _single({"controller.kind": "pd_gravity", "trigger.kind": "periodic",
+                 "reference.kind": "smooth_step", "plant.M": 0.3})
+    ra, rb = fj.simulate(a), fj.simulate(b)
+    cfg = _multi([a, b])
+    assert [c.NAME for c in cfg.controller.joints] == ["etabtc", "pd_gravity"]
+    assert [r.NAME for r in cfg.trigger.actuators] == ["mixed", "periodic"]
+    assert [r.NAME for r in cfg.reference.joints] == ["sines", "smooth_step"]
+    res = fj.simulate(cfg)
+    assert res.ok
+    assert res.xc.shape[1] == ra.xc.shape[1] + rb.xc.shape[1] != 2 * ra.xc.shape[1]
+    _assert_joint_equals(res, 0, ra)
+    _assert_joint_equals(res, 1, rb)
+    assert res.metrics["updates_j2"] == rb.metrics["updates"] == b.sim.n_samples  # periodic
+    assert res.metrics["updates"] == ra.metrics["updates"] + rb.metrics["updates"]
 
 
 SINGLE_RULES = sorted(n for n in TRIGGERS if getattr(TRIGGERS[n], "ACTUATORS", 1) == 1
@@ -281,8 +305,6 @@ ERRORS = [
     (_two(controller={"kind": "decentralised", "joints": [{"kind": "nope"}]}), "controller.joints[0].kind",
      None),
     (_two(controller={"kind": "decentralised", "joints": [{}, {}, {}]}), "controller.joints", "1 or 2"),
-    (_two(controller={"kind": "decentralised", "joints": [{"kind": "pd_gravity"}, {"kind": "etabtc"}]}),
-     "controller.joints", "same kind"),
     (_two(trigger={"kind": "per-actuator", "actuators": [{}, {}, {}]}), "trigger.actuators", "1 or 2"),
     (_two(trigger={"kind": "per-actuator", "actuators": [{"kind": "vector"}]}), "trigger.actuators[0].kind",
      "single-actuator"),

@@ -161,8 +161,15 @@ BAD = [
     ("plant.K.0.x=1", "two-link-model", "plant.K[0].x", "plant.K[0] is 100.0, not a table"),
     ("controller.joints[0].k1=-1", "two-link-etabtc", "controller.joints[0].k1", "must be > 0"),
     ("controller.joints[1].nope=1", "two-link-etabtc", "controller.joints[1].nope", "unknown key"),
-    ("trigger.actuators[1].kind=relative", "two-link-etabtc", "trigger.actuators", "same kind"),
 ]
+
+
+def test_one_entry_can_change_its_kind():
+    """An entry's kind may differ from the others' (composites mix kinds): the rest stay as they were."""
+    base = _cfg("two-link-etabtc")
+    cfg = _cfg("two-link-etabtc", "trigger.actuators[1].kind=relative")
+    assert [r.NAME for r in cfg.trigger.actuators] == [base.trigger.actuators[0].NAME, "relative"]
+    assert cfg.trigger.actuators[0] == base.trigger.actuators[0]
 
 
 @pytest.mark.parametrize(("setting", "preset", "field", "text"), BAD, ids=[b[0] for b in BAD])

@@ -6,9 +6,12 @@ the decentralised controller (``[[controller.joints]]``,
 reference (``[[reference.joints]]``, :class:`~flexjoint.reference.PerJoint`)
 and the per-actuator trigger (``[[trigger.actuators]]``,
 :class:`~flexjoint.triggers.actuators.PerActuator`). They share the rules
-written here: at least one table, every table checked by the composite, all
-of one kind (their compiled records share one layout), and one table stands
-for every joint of the plant (:func:`broadcast_tables`).
+written here: at least one table, every table checked by the composite, and
+one table stands for every joint of the plant (:func:`broadcast_tables`). The
+tables' kinds may differ (joint 1 ETABTC, joint 2 PD + gravity; actuator 1
+rule (54), actuator 2 periodic): their records then form a heterogeneous tuple,
+and the compiled loops over joints use ``literal_unroll``, which compiles the
+loop's body once per kind.
 """
 
 from __future__ import annotations
@@ -21,8 +24,8 @@ from .errors import ConfigError
 __all__ = ["member_tables", "broadcast_tables"]
 
 
-def member_tables(value: Any, key: str, table: str, unit: str, check: Callable[[int, Any], None],
-                  why: str = "") -> tuple[Any, ...]:
+def member_tables(value: Any, key: str, table: str,
+                  check: Callable[[int, Any], None]) -> tuple[Any, ...]:
     """The composite's tables as a tuple, checked; ``ConfigError`` naming ``key`` otherwise.
 
     Parameters
@@ -33,22 +36,14 @@ def member_tables(value: Any, key: str, table: str, unit: str, check: Callable[[
         The field's name in the scenario, e.g. ``"controller.joints"``.
     table : str
         What one table is, for the error of an empty array, e.g. ``"single-joint controller"``.
-    unit : str
-        What the tables are for, plural, e.g. ``"joints"``.
     check : callable ``(i, component) -> None``
         Raises ``ConfigError`` if table ``i`` is not allowed in this composite.
-    why : str, optional
-        Why all tables need one kind, written in the error when they do not.
     """
     items = tuple(value) if isinstance(value, list | tuple) else (value,)
     if not items:
         raise ConfigError(key, f"needs at least one {table} table")
     for i, item in enumerate(items):
         check(i, item)
-    kinds = sorted({item.NAME for item in items})
-    if len(kinds) > 1:
-        msg = f"({why}); got {kinds}" if why else f"(got {kinds})"
-        raise ConfigError(key, f"all {unit} need the same kind {msg}")
     return items
 
 

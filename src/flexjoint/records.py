@@ -12,7 +12,8 @@ the dataclass, never written a second time:
   ``COMPARE_APPLIED = COMPARES.index("applied")``;
 * a tuple of numbers becomes a float64 array; a tuple of records (or of
   components) stays a tuple of records (numba: a ``UniTuple`` when they have
-  one type, indexable in a loop: the composites of several joints);
+  one type, a heterogeneous ``Tuple`` otherwise, which the composites of several
+  joints loop over with ``literal_unroll``);
 * a nested component (a dataclass with a ``record`` method) becomes its record;
   ``None`` is left out;
 * a component may add derived fields (``record(..., c2=centres)``), which

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
-from numba import njit
+from numba import literal_unroll, njit
 
 from .composite import broadcast_tables, member_tables
 from .errors import ConfigError, check_divisor, check_finite, check_nonnegative, check_positive
@@ -205,8 +205,8 @@ class PerJoint:
     Parameters
     ----------
     joints : tuple of reference components
-        Joint ``i``'s reference (a single-joint kind, the same for every joint:
-        their records share one layout). One is used for every joint
+        Joint ``i``'s reference (any single-joint kind; the joints' kinds may
+        differ). One is used for every joint
         (:meth:`broadcast`).
     """
 
@@ -218,8 +218,8 @@ class PerJoint:
     kind: str = field(default="per-joint", init=False)
 
     def __post_init__(self) -> None:
-        joints = member_tables(self.joints, "reference.joints", "single-joint reference", "joints",
-                               _check_joint_reference, why="their records share one layout")
+        joints = member_tables(self.joints, "reference.joints", "single-joint reference",
+                               _check_joint_reference)
         object.__setattr__(self, "joints", joints)
 
     @property
@@ -233,7 +233,7 @@ class PerJoint:
         return self if joints is self.joints else replace(self, joints=joints)
 
     def record(self) -> Any:
-        """The compiled record: the joints' records (a tuple of one type)."""
+        """The compiled record: the joints' records (a tuple; of several types when the kinds differ)."""
         return make_record(self, joints=tuple(r.record() for r in self.joints))
 
     def __call__(self, t: float) -> np.ndarray:
@@ -251,8 +251,10 @@ def _check_joint_reference(i: int, r: Any) -> None:
 @njit(cache=True)
 def per_joint_eval(p, t: float, yd) -> None:
     """Row ``i`` of ``yd`` from joint ``i``'s reference."""
-    for i in range(yd.shape[0]):
-        ref_eval(p.joints[i], t, yd[i])
+    i = 0
+    for r in literal_unroll(p.joints):  # the joints' kinds may differ (a heterogeneous tuple)
+        ref_eval(r, t, yd[i])
+        i += 1
 
 
 REFERENCES.register(PerJoint, eval_vec=per_joint_eval)

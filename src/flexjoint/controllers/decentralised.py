@@ -2,7 +2,7 @@
 
 ``[controller] kind = "decentralised"`` with ``[[controller.joints]]``, an
 array of complete single-joint controller tables (each with its own ``kind``,
-all the same kind; one table is used for every joint)::
+kinds may differ from joint to joint; one table is used for every joint)::
 
     [controller]
     kind = "decentralised"
@@ -49,7 +49,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
-from numba import njit
+from numba import literal_unroll, njit
 
 from ..composite import broadcast_tables, member_tables
 from ..errors import ConfigError, check_finite
@@ -86,7 +86,7 @@ class Decentralised(ControllerBase):
     Parameters
     ----------
     joints : tuple of controller components
-        One single-joint controller per joint, all of the same kind; a single
+        One single-joint controller per joint (kinds may differ); a single
         one is used for every joint of the plant (:meth:`broadcast`).
     """
 
@@ -100,7 +100,7 @@ class Decentralised(ControllerBase):
     u0: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        joints = member_tables(self.joints, "controller.joints", "single-joint controller", "joints",
+        joints = member_tables(self.joints, "controller.joints", "single-joint controller",
                                _check_joint)
         object.__setattr__(self, "joints", joints)
         for name in OPERATING_POINT:
@@ -160,13 +160,8 @@ class Decentralised(ControllerBase):
             c.check_choices()
 
     def record(self, plant: Any = None) -> Any:
-        """The compiled record: the joints' records (one tuple of one type) and their slice offsets."""
+        """The compiled record: the joints' records (a tuple; of several types when kinds differ), offsets."""
         recs = tuple(c.record(joint_plant(plant, i)) for i, c in enumerate(self.joints))
-        types = {_layout(r) for r in recs}
-        if len(types) > 1:
-            raise ConfigError("controller.joints", "the joints' records differ in layout (an optional "
-                              "field, such as a nominal model, given for some joints only); give every "
-                              "joint the same fields")
         n = len(recs)
         op = {name: np.array(getattr(self, name) or (0.0,) * n, dtype=float) for name in OPERATING_POINT}
         return make_record(
@@ -195,33 +190,32 @@ def _check_joint(i: int, c: Any) -> None:
                           f"{c.NAME!r} is not a single-joint law (it has no one-joint eval)")
 
 
-def _layout(rec: Any) -> Any:
-    """What makes two records of the same class differ in numba type: field names, array shapes' ranks."""
-    out = []
-    for name, v in zip(rec._fields, rec, strict=True):
-        if hasattr(v, "_fields"):
-            out.append((name, _layout(v)))
-        elif isinstance(v, np.ndarray):
-            out.append((name, v.ndim, v.dtype.str))
-        else:
-            out.append((name, type(v).__name__))
-    return (type(rec).__name__, tuple(out))
+@njit(cache=True, inline="always")
+def _joint_eval(c, p, i, t, x, yd, xc, mem, at_sample, dxc, diag):
+    """Joint ``i``'s law ``c`` on its own measurement, reference row and slices; its ``u_hat_i``."""
+    n = yd.shape[0]
+    xs, ms, ds = slice(p.xc_off[i], p.xc_off[i + 1]), slice(p.mem_off[i], p.mem_off[i + 1]), \
+        slice(p.diag_off[i], p.diag_off[i + 1])
+    if p.shifted:  # joint i's law about its operating point (module docstring)
+        xi, ydi = _shifted(p, i, x, yd)
+        return p.u0[i] + ctrl_eval(c, t, xi, ydi, xc[xs], mem[ms], at_sample, dxc[xs], diag[ds])
+    # joint i's measurement [q_i, q_i', theta_i, theta_i'] is the strided view x[i::n]
+    return ctrl_eval(c, t, x[i::n], yd[i], xc[xs], mem[ms], at_sample, dxc[xs], diag[ds])
 
 
 @njit(cache=True)
 def decentralised_eval(p, t, x, yd, xc, mem, at_sample, dxc, diag, u_hat) -> None:
-    """Each joint's law on its own measurement ``x[i::n]`` and reference ``yd[i]`` into ``u_hat[i]``."""
-    n = u_hat.shape[0]
-    xo, mo, do = p.xc_off, p.mem_off, p.diag_off
-    for i in range(n):
-        if p.shifted:  # joint i's law about its operating point (module docstring)
-            xi, ydi = _shifted(p, i, x, yd)
-            u_hat[i] = p.u0[i] + ctrl_eval(p.joints[i], t, xi, ydi, xc[xo[i]:xo[i + 1]], mem[mo[i]:mo[i + 1]],
-                                           at_sample, dxc[xo[i]:xo[i + 1]], diag[do[i]:do[i + 1]])
-            continue
-        # joint i's measurement [q_i, q_i', theta_i, theta_i'] is the strided view x[i::n]
-        u_hat[i] = ctrl_eval(p.joints[i], t, x[i::n], yd[i], xc[xo[i]:xo[i + 1]], mem[mo[i]:mo[i + 1]],
-                             at_sample, dxc[xo[i]:xo[i + 1]], diag[do[i]:do[i + 1]])
+    """Each joint's law on its own measurement ``x[i::n]`` and reference ``yd[i]`` into ``u_hat[i]``.
+
+    The joints' laws may be of different kinds: ``p.joints`` is then a
+    heterogeneous tuple, and ``literal_unroll`` compiles the loop's body once
+    per kind (the body is one inlined call: numba cannot unroll a body that
+    unpacks a tuple itself).
+    """
+    i = 0
+    for c in literal_unroll(p.joints):
+        u_hat[i] = _joint_eval(c, p, i, t, x, yd, xc, mem, at_sample, dxc, diag)
+        i += 1
 
 
 @njit(cache=True)
@@ -239,17 +233,25 @@ def _shifted(p, i, x, yd):
     return xb, yb[:yd.shape[1]]
 
 
+@njit(cache=True, inline="always")
+def _joint_init(c, p, i, t, x, yd, xc, mem) -> None:
+    """Joint ``i``'s ``init`` on its own measurement, reference row and state slices."""
+    n = yd.shape[0]
+    xs, ms = slice(p.xc_off[i], p.xc_off[i + 1]), slice(p.mem_off[i], p.mem_off[i + 1])
+    if p.shifted:
+        xi, ydi = _shifted(p, i, x, yd)
+        ctrl_init(c, t, xi, ydi, xc[xs], mem[ms])
+    else:
+        ctrl_init(c, t, x[i::n], yd[i], xc[xs], mem[ms])
+
+
 @njit(cache=True)
 def decentralised_init(p, t, x, yd, xc, mem) -> None:
-    """Each joint's ``init`` on its own measurement, reference and state slices."""
-    n = yd.shape[0]
-    xo, mo = p.xc_off, p.mem_off
-    for i in range(n):
-        if p.shifted:
-            xi, ydi = _shifted(p, i, x, yd)
-            ctrl_init(p.joints[i], t, xi, ydi, xc[xo[i]:xo[i + 1]], mem[mo[i]:mo[i + 1]])
-            continue
-        ctrl_init(p.joints[i], t, x[i::n], yd[i], xc[xo[i]:xo[i + 1]], mem[mo[i]:mo[i + 1]])
+    """Each joint's ``init`` (its kind's; kinds may differ, see :func:`decentralised_eval`)."""
+    i = 0
+    for c in literal_unroll(p.joints):
+        _joint_init(c, p, i, t, x, yd, xc, mem)
+        i += 1
 
 
 CONTROLLERS.register(Decentralised, eval_vec=decentralised_eval, init_vec=decentralised_init)

@@ -8,7 +8,7 @@ per actuator on actuator ``i``'s :class:`~flexjoint.triggers.base.TriggerInput`
 the trigger state, actuator by actuator).
 
 ``kind = "per-actuator"`` with ``[[trigger.actuators]]`` (one single-actuator
-rule table per actuator, all the same kind; one table is used for every
+rule table per actuator, kinds may differ; one table is used for every
 actuator): each actuator decides alone. It takes its ``u_hat_i`` when its
 own rule fires; its cause is its rule's; ``updates`` counts every actuator
 update (one transmission each; ``updates_j<i>`` per actuator).
@@ -38,7 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
-from numba import njit
+from numba import literal_unroll, njit
 
 from ..composite import broadcast_tables, member_tables
 from ..errors import ConfigError
@@ -63,7 +63,7 @@ class PerActuator(TriggerBase):
     Parameters
     ----------
     actuators : tuple of trigger components
-        Actuator ``i``'s single-actuator rule, all of the same kind; one is used
+        Actuator ``i``'s single-actuator rule (kinds may differ); one is used
         for every actuator (:meth:`broadcast`).
     """
 
@@ -75,7 +75,7 @@ class PerActuator(TriggerBase):
     actuators: tuple[Any, ...] = field(default_factory=lambda: (Periodic(),))
 
     def __post_init__(self) -> None:
-        acts = member_tables(self.actuators, "trigger.actuators", "single-actuator rule", "actuators",
+        acts = member_tables(self.actuators, "trigger.actuators", "single-actuator rule",
                              lambda i, r: _check_rule(r, f"trigger.actuators[{i}].kind"))
         object.__setattr__(self, "actuators", acts)
 
@@ -86,7 +86,7 @@ class PerActuator(TriggerBase):
 
     @property
     def state_size(self) -> int:
-        return sum(max(r.state_size, 1) for r in self.actuators)
+        return len(self.actuators) * max(max(r.state_size for r in self.actuators), 1)
 
     def broadcast(self, n: int) -> PerActuator:
         """This trigger for ``n`` actuators (one table is used for all)."""
@@ -98,18 +98,24 @@ class PerActuator(TriggerBase):
             r.check_choices()
 
     def record(self) -> Any:
-        """The compiled record: the rules' records (one tuple of one type) and their state size."""
+        """The compiled record: the rules' records (a tuple; of several types when kinds differ).
+
+        ``ns`` is the size of one actuator's block of the trigger state, the
+        largest of the rules' state sizes.
+        """
         return make_record(self, actuators=tuple(r.record() for r in self.actuators),
-                           ns=max(int(self.actuators[0].state_size), 1))
+                           ns=max(max(int(r.state_size) for r in self.actuators), 1))
 
 
 @njit(cache=True)
 def per_actuator_check(p, ts, first, k, t, T_s, xm, yd, u_hat, hold, sat, cause) -> None:
     """Actuator ``i``'s rule on its own input and state block ``ts[i ns:(i + 1) ns]``."""
     ns = p.ns
-    for i in range(cause.shape[0]):
+    i = 0
+    for r in literal_unroll(p.actuators):  # the actuators' kinds may differ (a heterogeneous tuple)
         s = actuator_input(first, k, t, T_s, xm, yd, u_hat, hold, sat, i)
-        cause[i] = trig_check(p.actuators[i], ts[i * ns:(i + 1) * ns], s)
+        cause[i] = trig_check(r, ts[i * ns:(i + 1) * ns], s)
+        i += 1
 
 
 @dataclass(frozen=True)
