@@ -124,19 +124,19 @@ def test_vector_trigger_sends_every_actuator_at_each_transmission():
 
 
 def test_mixed_kinds_per_joint_reproduce_each_single_link_run():
-    """Joint 1: ETABTC, trigger (54), the paper's sines; joint 2: PD + gravity, periodic, a smooth step.
+    """Joint 1: ETABTC with trigger (54); joint 2: PD + gravity, periodic (another link and reference).
 
     The composites then hold records of different types (a heterogeneous tuple, looped over with
-    ``literal_unroll``); each joint must still be exactly its own single-link run.
+    ``literal_unroll``); each joint must still be exactly its own single-link run. (The single-link
+    runs are combinations the golden tests compile too.)
     """
     a = _single()
-    b = _single({"controller.kind": "pd_gravity", "trigger.kind": "periodic",
-                 "reference.kind": "smooth_step", "plant.M": 0.3})
+    b = _single({"controller.kind": "pd_gravity", "trigger.kind": "periodic", "plant.M": 0.3,
+                 "reference.offset": 0.1})
     ra, rb = fj.simulate(a), fj.simulate(b)
     cfg = _multi([a, b])
     assert [c.NAME for c in cfg.controller.joints] == ["etabtc", "pd_gravity"]
     assert [r.NAME for r in cfg.trigger.actuators] == ["mixed", "periodic"]
-    assert [r.NAME for r in cfg.reference.joints] == ["sines", "smooth_step"]
     res = fj.simulate(cfg)
     assert res.ok
     assert res.xc.shape[1] == ra.xc.shape[1] + rb.xc.shape[1] != 2 * ra.xc.shape[1]
@@ -144,6 +144,30 @@ def test_mixed_kinds_per_joint_reproduce_each_single_link_run():
     _assert_joint_equals(res, 1, rb)
     assert res.metrics["updates_j2"] == rb.metrics["updates"] == b.sim.n_samples  # periodic
     assert res.metrics["updates"] == ra.metrics["updates"] + rb.metrics["updates"]
+
+
+def test_per_joint_reference_of_mixed_kinds_evaluates_each_joint_by_its_own_kind():
+    """A sum of sines for joint 1 and a smooth step for joint 2: each row is that kind's own value."""
+    from flexjoint.reference import (
+        N_DERIV,
+        PerJoint,
+        SmoothStep,
+        per_joint_eval,
+        sines_eval,
+        smooth_step_eval,
+    )
+
+    sines = _single().reference
+    step = SmoothStep()
+    rec = PerJoint(joints=(sines, step)).record()
+    yd, one = np.zeros((2, N_DERIV)), np.zeros(N_DERIV)
+    for t in (0.0, 0.37, 1.5, 4.2):
+        per_joint_eval(rec, t, yd)
+        sines_eval(sines.record(), t, one)
+        assert np.array_equal(yd[0], one)
+        smooth_step_eval(step.record(), t, one)
+        assert np.array_equal(yd[1], one)
+    assert not np.array_equal(yd[0], yd[1])
 
 
 SINGLE_RULES = sorted(n for n in TRIGGERS if getattr(TRIGGERS[n], "ACTUATORS", 1) == 1
