@@ -352,18 +352,25 @@ def _psi_norms(p, x, mem):
     return n2, n4
 
 
-# _nrt=False: no reference counting of the array arguments (nothing is allocated here), which
-# was about a third of an evaluation; error_model="numpy": no ZeroDivisionError branches (every
-# divisor is checked by the config: tau2..tau4, the node spacing). docs/performance.md, "Monte Carlo"
-@njit(cache=True, error_model="numpy", _nrt=False)
+# Inlined into its callers: the call goes straight to the one compiled law, _etabtc, which
+# etabtc_init calls too (with the lagged loop mode), so the law is typed, lowered and optimised
+# once, not again inlined into the init (docs/performance.md, "First call").
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False)
 def etabtc_eval(p, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
     """Evaluate (13)-(53) at one instant; write ``xc'`` into ``dxc``; return ``u_hat`` (52)."""
     return _etabtc(p, p.algebraic_loop, t, x, yd, xc, mem, at_sample, dxc, diag)
 
 
-@njit(cache=True, inline="always")
+# _nrt=False: no reference counting of the array arguments (nothing is allocated here), which
+# was about a third of an evaluation; error_model="numpy": no ZeroDivisionError branches (every
+# divisor is checked by the config: tau2..tau4, the node spacing). docs/performance.md, "Monte Carlo"
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _etabtc(p, loop, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
-    """:func:`etabtc_eval` with the algebraic-loop mode ``loop`` given (init evaluates it lagged)."""
+    """:func:`etabtc_eval` with the algebraic-loop mode ``loop`` given (init evaluates it lagged).
+
+    ``loop`` is a runtime ``int64`` like the record's ``algebraic_loop`` (a literal would
+    compile a second copy of the law).
+    """
     k1, k2, k3, k4 = p.k1, p.k2, p.k3, p.k4
     # per-filter time constants, 0 meaning tau (docs/paper-notes.md, section 3.6)
     tau2 = p.tau2 if p.tau2 > 0.0 else p.tau
@@ -499,8 +506,9 @@ def etabtc_init(p, t, x, yd, xc, mem) -> None:
     xc[1] = 0.0
     xc[2] = 0.0
     for i in range(2):
-        # theta(0) = 0: evaluated lagged with mem = 0
-        _etabtc(p, LOOP_LAGGED, t, x, yd, xc, mem, mem.shape[0] < 0, dxc, diag)  # runtime False
+        # theta(0) = 0: evaluated lagged with mem = 0 (the runtime int64 and False, not literals:
+        # the call shares the law compiled for etabtc_eval)
+        _etabtc(p, np.int64(LOOP_LAGGED), t, x, yd, xc, mem, mem.shape[0] < 0, dxc, diag)
         if i == 0:
             xc[1] = diag[4]  # alpha_2(0), (28) with theta_2 = 0
         else:
