@@ -123,6 +123,8 @@ acc("llvm_codegen", codegen.JITCodeLibrary, "_finalize_specific")
 acc("cache_load", caching.Cache, "load_overload")
 acc("cache_save", caching.Cache, "save_overload")
 compiles = []
+funcs = {}  # every compiled function, nested ones included: name -> [own CPU s, CPU s with callees]
+stack = []  # [CPU at the start, CPU of the callees compiled inside] of the compilations under way
 
 class L(event.Listener):
     depth = 0
@@ -131,8 +133,18 @@ class L(event.Listener):
         if L.depth == 0:
             L.t0 = time.perf_counter()
         L.depth += 1
+        stack.append([time.process_time(), 0.0])
     def on_end(self, ev):
         L.depth -= 1
+        c0, inner = stack.pop()
+        c = time.process_time() - c0
+        if stack:
+            stack[-1][1] += c
+        g = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
+        key = f"{getattr(g, '__module__', '?')}.{getattr(g, '__qualname__', '?')}"
+        row = funcs.setdefault(key, [0.0, 0.0])
+        row[0] += c - inner
+        row[1] += c
         if L.depth == 0:  # a top-level compilation (its callees' compilations are inside it)
             s = time.perf_counter() - L.t0
             T["compile"] = T.get("compile", 0.0) + s
@@ -165,7 +177,7 @@ t0 = time.perf_counter()
 res = fsim.simulate(cfg)
 snap["run_warm"] = res.info["wall_time_s"]
 snap["after_main"] = time.perf_counter() - t0  # not part of the command: subtracted
-print("@@" + json.dumps({"T": snap, "rc": rc, "heavy": heavy, "compiles": compiles}))
+print("@@" + json.dumps({"T": snap, "rc": rc, "heavy": heavy, "compiles": compiles, "funcs": funcs}))
 """
 
 
@@ -278,7 +290,8 @@ def main() -> None:
     ap.add_argument("--preset", default="paper-tuned-v1")
     ap.add_argument("--repeat", type=int, default=3, help="repetitions of the cached and import runs")
     ap.add_argument("--cold", type=int, default=1, help="repetitions of the empty-cache run")
-    ap.add_argument("--events", action="store_true", help="list the functions numba compiled (cold)")
+    ap.add_argument("--events", action="store_true",
+                    help="list the functions numba compiled (cold), and the largest own compilations")
     ap.add_argument("--src", help="import flexjoint from this src folder (e.g. an exported older tree)")
     ap.add_argument("--vs", metavar="OTHER_SRC",
                     help="only compare the empty-cache first call with another tree's src, alternating")
@@ -395,6 +408,10 @@ def run(args: argparse.Namespace) -> None:
         if args.events and b["compiles"]:
             for name, s in b["compiles"]:
                 print(f"      {s:7.3f} s  {name}")
+            # each function's own compilation (typing, lowering, LLVM of its module), callees apart
+            print("    the 15 largest own compilations (CPU s; with the callees compiled inside it):")
+            for name, (own, incl) in sorted(b["funcs"].items(), key=lambda kv: -kv[1][0])[:15]:
+                print(f"      {own:7.3f} s ({incl:7.3f} s)  {name}")
     p = best(plain)
     print(f"\n(c') {cmd} as a user runs it (no driver), cache warm (best of {len(plain)}; "
           f"load {p['load']}): {p['wall']:.3f} s wall ({p['wall'] / R:.2f} R), {p['cpu']:.3f} s CPU   "
