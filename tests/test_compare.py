@@ -240,3 +240,25 @@ def test_compare_runs_on_the_jobs_executors_with_the_same_numbers(tmp_path, caps
         assert (a["name"], a["updates"], a["rms_z1"]) == (b["name"], b["updates"], b["rms_z1"])
     assert "--scheduler" in (out / "COMPARE.md").read_text()
     capsys.readouterr()
+
+
+@pytest.mark.parametrize("periodic_on", [0, 1])
+def test_per_actuator_rules_of_mixed_kinds_are_swept_and_compared_entry_by_entry(periodic_on):
+    """Rule (54) on one actuator, periodic on the other: the sweep scales the rule that has a threshold."""
+    from flexjoint.scenario import load_scenario
+
+    base = load_scenario(preset="two-link-etabtc",
+                         overrides=[f"trigger.actuators[{periodic_on}].kind=periodic"])
+    mixed = base.trigger.actuators[1 - periodic_on]
+    specs = build_specs(base, [("decentralised", "per-actuator")], sweep_points=3, frontier=False)
+    assert [s.role for s in specs] == ["run", "sweep", "sweep"]
+    for s in specs[1:]:
+        rules = s.config.trigger.actuators
+        assert rules[periodic_on] == base.trigger.actuators[periodic_on]  # no threshold: unchanged
+        assert rules[1 - periodic_on].a == pytest.approx(s.value) != mixed.a
+        assert s.param == "a"
+    # one rule for every actuator: each keeps its own table where it is of that kind
+    cfg = scenario_for(base, "decentralised", "mixed")
+    assert cfg.trigger.actuators[1 - periodic_on] is mixed
+    other = cfg.trigger.actuators[periodic_on]
+    assert other.NAME == "mixed" and other.a == fj.TRIGGERS["mixed"]().a

@@ -184,10 +184,12 @@ def _rule_for(base_rule: Any, trig_cls: type, equal_terms: bool) -> Any:
 def _scenario_for_joints(base: Config, ctrl_cls: type, trig_cls: type, equal_terms: bool) -> Config:
     """:func:`scenario_for` on a plant of several joints.
 
-    A one-joint law runs per joint (``decentralised``; the base's joint laws when they are of
-    that kind), and a single-actuator rule per actuator (``per-actuator``; the base's rules
-    when they are of that kind, else the rule's defaults with the base's first rule's equal
-    terms). Vector laws and composites are taken as named, as on one joint.
+    A one-joint law runs per joint (``decentralised``; the base's joint laws when every
+    joint's is of that kind, else that law's defaults for every joint, without the base's
+    operating point), and a single-actuator rule per actuator (``per-actuator``): actuator
+    ``i`` keeps the base's rule ``i`` when it is of that kind and gets the rule's defaults
+    with base rule ``i``'s equal terms otherwise (the base's rules may be of several kinds).
+    Vector laws and composites are taken as named, as on one joint.
     """
     joints = getattr(base.controller, "joints", None)
     if type(base.controller) is ctrl_cls:
@@ -200,11 +202,8 @@ def _scenario_for_joints(base: Config, ctrl_cls: type, trig_cls: type, equal_ter
     if type(base.trigger) is trig_cls:
         trig = base.trigger
     elif getattr(trig_cls, "ACTUATORS", 1) == 1:
-        rules = _base_rules(base.trigger)
-        if all(type(r) is trig_cls for r in rules):
-            trig = PerActuator(actuators=rules)
-        else:
-            trig = PerActuator(actuators=(_rule_for(rules[0], trig_cls, equal_terms),))
+        trig = PerActuator(actuators=tuple(_rule_for(r, trig_cls, equal_terms)
+                                           for r in _base_rules(base.trigger)))
     else:
         trig = trig_cls()
     return replace(base, controller=ctrl, trigger=trig)
@@ -224,12 +223,19 @@ def _threshold_rules(trig: Any) -> tuple[Any, ...]:
     return tuple(trig.actuators) if isinstance(trig, PerActuator) else (trig,)
 
 
-def _with_threshold(trig: Any, fname: str, factor: float) -> Any:
-    """``trig`` with its rules' threshold ``fname`` times ``factor`` (every actuator's alike)."""
+def _with_threshold(trig: Any, factor: float) -> Any:
+    """``trig`` with each rule's own threshold (:func:`sweep_field`) times ``factor``.
+
+    Every actuator's rule is scaled alike; a rule without a threshold (``periodic``) is left
+    as it is, so a per-actuator trigger may mix kinds.
+    """
+    def scaled(r: Any) -> Any:
+        fname = sweep_field(r.NAME)
+        return r if fname is None else replace(r, **{fname: getattr(r, fname) * factor})
+
     if isinstance(trig, PerActuator):
-        return replace(trig, actuators=tuple(replace(r, **{fname: getattr(r, fname) * factor})
-                                             for r in trig.actuators))
-    return replace(trig, **{fname: getattr(trig, fname) * factor})
+        return replace(trig, actuators=tuple(scaled(r) for r in trig.actuators))
+    return scaled(trig)
 
 
 @dataclass(frozen=True)
@@ -282,13 +288,14 @@ def build_specs(
         specs.append(CompareRun(run_name(c, t), scenario_for(base, c, t, equal_terms=equal_terms)))
     for spec in list(specs):
         trig = spec.config.trigger
-        rule = _threshold_rules(trig)[0]
-        fname = sweep_field(rule.NAME)
-        if fname is None:
+        # the first rule with a threshold names the sweep; every rule with one is scaled alike
+        rules = [r for r in _threshold_rules(trig) if sweep_field(r.NAME) is not None]
+        if not rules:
             continue
-        current = float(getattr(rule, fname))
+        fname = sweep_field(rules[0].NAME)
+        current = float(getattr(rules[0], fname))
         for v in _sweep_values(current, sweep_points):  # per actuator: every rule's by v / current
-            cfg = replace(spec.config, trigger=_with_threshold(trig, fname, v / current))
+            cfg = replace(spec.config, trigger=_with_threshold(trig, v / current))
             specs.append(CompareRun(f"{spec.name}@{fname}={v:.4g}", cfg, "sweep", spec.name, fname, v))
     if frontier and base.n_joints == 1:  # the frontier's feedforward is a one-joint law
         for d, cfg in zip(frontier_deltas, frontier_configs(base, frontier_deltas), strict=True):
