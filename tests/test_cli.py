@@ -333,6 +333,24 @@ def test_only_the_command_itself_freezes_the_collector(capsys, monkeypatch):
         gc.unfreeze()
 
 
+def test_the_command_still_finalises_its_recent_garbage(tmp_path):
+    """Cyclic garbage left by the command's last steps runs its finaliser before the freeze."""
+    flag = tmp_path / "finalised"
+    code = (
+        "import sys\n"
+        "from flexjoint.cli import main\n"
+        "class Cycle:\n"
+        "    def __del__(self):\n"
+        f"        open({str(flag)!r}, 'w').close()\n"
+        "c = Cycle(); c.me = c; del c\n"
+        "sys.argv = ['flexjoint', '--version']\n"
+        "sys.exit(main())\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert flag.exists()
+
+
 def test_keyboard_interrupt_exit_130(tmp_path, capsys, monkeypatch):
     import flexjoint.sim
 

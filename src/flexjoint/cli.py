@@ -369,7 +369,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     flexjoint``), it freezes the garbage collector's objects when the command is done
     (:func:`gc.freeze`), since the process ends next: the interpreter's exit then skips
     collecting them (0.25-0.4 s of a 1.9 s cached ``flexjoint simulate``, most of the
-    objects numba's); every file is closed and every temporary removed before.
+    objects numba's). The young generations are collected first (``gc.collect(1)``: a few
+    ms), so garbage of the command's last steps still runs its finalisers. The contract for
+    the commands: every file is closed, every temporary removed and every worker stopped
+    explicitly (context managers, ``finally``), never by the collector. A long-lived
+    process that calls ``main()`` without arguments (IPython's ``%run -m flexjoint``) keeps
+    its objects frozen afterwards; call ``main(sys.argv[1:])`` there.
     """
     previous = None
     if threading.current_thread() is threading.main_thread():
@@ -380,6 +385,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
         if argv is None:  # the process's command, not a call from Python (docstring)
+            gc.collect(1)
             gc.freeze()
 
 
