@@ -294,7 +294,8 @@ def main() -> None:
                     help="list the functions numba compiled (cold), and the largest own compilations")
     ap.add_argument("--src", help="import flexjoint from this src folder (e.g. an exported older tree)")
     ap.add_argument("--vs", metavar="OTHER_SRC",
-                    help="only compare the empty-cache first call with another tree's src, alternating")
+                    help="only compare with another tree's src, alternating: the empty-cache first call "
+                         "(or, with --cached, the cached command)")
     ap.add_argument("--rounds", type=int, default=2, help="rounds of --vs")
     ap.add_argument("--cached", action="store_true",
                     help="with --vs: the cached flexjoint simulate command instead of the empty-cache call")

@@ -191,7 +191,7 @@ def _check_joint(i: int, c: Any) -> None:
 
 
 @njit(cache=True, inline="always")
-def _joint_eval(c, p, i, t, x, yd, xc, mem, at_sample, dxc, diag):
+def _joint_eval(c, p, i, t, x, yd, xc, mem, at_sample, dxc, diag) -> float:
     """Joint ``i``'s law ``c`` on its own measurement, reference row and slices; its ``u_hat_i``."""
     n = yd.shape[0]
     xs, ms, ds = slice(p.xc_off[i], p.xc_off[i + 1]), slice(p.mem_off[i], p.mem_off[i + 1]), \
@@ -209,8 +209,9 @@ def decentralised_eval(p, t, x, yd, xc, mem, at_sample, dxc, diag, u_hat) -> Non
 
     The joints' laws may be of different kinds: ``p.joints`` is then a
     heterogeneous tuple, and ``literal_unroll`` compiles the loop's body once
-    per kind (the body is one inlined call: numba cannot unroll a body that
-    unpacks a tuple itself).
+    per kind. The body is one inlined call: written out in the loop, with the
+    operating-point branch unpacking ``_shifted``'s tuple, numba 0.68 failed to
+    type the unrolled loop ("Invalid use of getiter" on the tuple).
     """
     i = 0
     for c in literal_unroll(p.joints):

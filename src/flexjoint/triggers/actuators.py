@@ -4,8 +4,8 @@ Every single-actuator rule (``periodic``, ``mixed`` (54), ``fixed``, ...) runs
 per actuator on actuator ``i``'s :class:`~flexjoint.triggers.base.TriggerInput`
 (:func:`~flexjoint.triggers.base.actuator_input`: ``z1 = q_i - y_d,i``, its
 ``u_hat_i``, held ``u_c,i``, and the saturated values with its own
-``saturation.u_max``), with its own state (a block of ``N_STATE`` entries of
-the trigger state, actuator by actuator).
+``saturation.u_max``), with its own state (a block of the trigger state,
+actuator by actuator, each block as long as the largest rule's ``N_STATE``).
 
 ``kind = "per-actuator"`` with ``[[trigger.actuators]]`` (one single-actuator
 rule table per actuator, kinds may differ; one table is used for every

@@ -91,7 +91,7 @@ class TriggerBase:
 
     @property
     def state_size(self) -> int:
-        """Entries of the state array ``ts`` this rule needs (``N_STATE``; composites: the sum)."""
+        """Entries of the state array ``ts`` this rule needs (``N_STATE``; a composite: its own size)."""
         return self.N_STATE
 
     def check_choices(self) -> None:
