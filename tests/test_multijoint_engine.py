@@ -144,6 +144,11 @@ def test_mixed_kinds_per_joint_reproduce_each_single_link_run():
     _assert_joint_equals(res, 1, rb)
     assert res.metrics["updates_j2"] == rb.metrics["updates"] == b.sim.n_samples  # periodic
     assert res.metrics["updates"] == ra.metrics["updates"] + rb.metrics["updates"]
+    # the step API (through the Python hybrid loop) on the same mixed records: the engine's numbers
+    loop = hybrid_loop(cfg, _Links(cfg), ControllerRuntime(cfg), initial_state(cfg) + noise_matrix(cfg)[0],
+                       advance=True)
+    for name in ("x", "xc", "u_hat", "u_c", "cause", "diag"):
+        assert np.array_equal(getattr(loop, name), getattr(res, name)), name
 
 
 def test_per_joint_reference_of_mixed_kinds_evaluates_each_joint_by_its_own_kind():
