@@ -5,7 +5,7 @@ Prints, in one run (wall and CPU time, best of ``--repeat``, compiled code warm)
 (a) UR5 (6 elastic joints), closed loop rotor PD + gravity compensation
     (``controller.kind = "pd-gravity-rotor"``) along the ``ur5-model`` preset's
     references, 20 s, h = 1e-4, 1 ms controller, through ``flexjoint.simulate``
-    (the engine; rigid-body terms by the compiled RNEA/CRBA);
+    (the engine; forward dynamics by the compiled articulated-body algorithm);
 (b) the same closed loop written in Python with Pinocchio (``pin.aba`` at each
     RK4 stage, ``pin.computeGeneralizedGravity`` at each sample), over
     ``--pin-horizon`` seconds, scaled per RK4 step; the two trajectories are
@@ -107,14 +107,14 @@ def pinocchio_run(cfg: fj.Config):
     return run, traj
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # as the engine calls it: no reference counting
 def _fd_loop(c, q, v, tau, qdd, count):
     for _ in range(count):
         forward_dynamics(c, q, v, tau, qdd)
 
 
 def micro(repeat: int) -> None:
-    """One UR5 forward dynamics: compiled (RNEA + CRBA + Cholesky) vs one ``pin.aba`` call from Python."""
+    """One UR5 forward dynamics: the compiled ABA (one compiled call) vs one ``pin.aba`` call from Python."""
     robot = models.ur5()
     c = robot.record().rigid
     model = pin.buildModelFromXML(models.ur5_urdf_path().read_text())
@@ -154,7 +154,7 @@ def main() -> None:
     w_a, c_a = timed(lambda: fj.simulate(cfg_a), args.repeat)
     steps_a = steps_of(cfg_a)
     print(
-        f"(a) UR5 engine (compiled RNEA/CRBA), {cfg_a.sim.t_end:g} s: {w_a * 1e3:.1f} ms wall, "
+        f"(a) UR5 engine (compiled ABA), {cfg_a.sim.t_end:g} s: {w_a * 1e3:.1f} ms wall, "
         f"{c_a * 1e3:.1f} ms CPU, {w_a / steps_a * 1e6:.2f} us/step wall"
     )
 

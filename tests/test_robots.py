@@ -112,6 +112,23 @@ def test_chain_rnea_against_pinocchio_with_acceleration():
         assert rel(tau, pin.rnea(model, data, q, v, a)) < 1e-10
 
 
+@pytest.mark.parametrize("name", ["ur5", "two-link-payload"])
+def test_articulated_body_forward_dynamics(name):
+    """The ABA equals M^-1 (tau - C q' - g) from the CRBA and RNEA and Pinocchio's ``pin.aba``."""
+    robot, urdf, gravity = cases()[name]
+    model, data = pin_model(urdf, gravity)
+    c, n = robot.record().rigid, robot.n
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        q, v, tau = rng.uniform(-math.pi, math.pi, n), rng.uniform(-3, 3, n), rng.uniform(-20, 20, n)
+        qdd, mass, bias = np.zeros(n), np.zeros((n, n)), np.zeros(n)
+        ch.forward_dynamics(c, q, v, tau, qdd)
+        ch.crba(c, q, mass)
+        ch.bias_forces(c, q, v, bias)
+        assert rel(qdd, np.linalg.solve(mass, tau - bias)) < 1e-12
+        assert rel(qdd, pin.aba(model, data, q, v, tau)) < 1e-10
+
+
 def test_scalar_rnea_equals_the_jet_rnea_at_order_zero():
     """The simulation's hand-unrolled RNEA and the jet recursion are one algorithm (rows 0 agree)."""
     c = models.ur5().record().rigid

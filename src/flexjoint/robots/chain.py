@@ -1,9 +1,11 @@
-"""Compiled rigid-body dynamics of a chain of revolute joints (RNEA, CRBA).
+"""Compiled rigid-body dynamics of a chain of revolute joints (RNEA, CRBA, ABA).
 
-The recursive Newton-Euler algorithm (RNEA, inverse dynamics) and the
-composite-rigid-body algorithm (CRBA, joint-space mass matrix) follow
-Featherstone, *Rigid Body Dynamics Algorithms* (Springer 2008), Table 5.1
-(RNEA) and Table 6.2 (CRBA). The RNEA is written with 3-vectors in body
+The recursive Newton-Euler algorithm (RNEA, inverse dynamics), the
+composite-rigid-body algorithm (CRBA, joint-space mass matrix) and the
+articulated-body algorithm (ABA, forward dynamics, the simulation's hot path)
+follow Featherstone, *Rigid Body Dynamics Algorithms* (Springer 2008), Table
+5.1 (RNEA), Table 6.2 (CRBA) and Table 7.1 (ABA, here in base coordinates,
+his section 7.3). The RNEA is written with 3-vectors in body
 coordinates (angular velocity ``w``, angular acceleration ``wd``, linear
 acceleration of the frame origin ``vd``; gravity enters as a base
 acceleration ``-g``); the CRBA uses 6x6 spatial inertias and motion
@@ -22,7 +24,12 @@ used in the simulation.
 
 The record passed to the compiled code is :class:`ChainRecord`, built from a
 :class:`~flexjoint.robots.urdf.Chain` by :func:`chain_record`; it carries
-its own scratch arrays (one record per thread).
+its own scratch arrays (one record per thread) and, as its field ``aba``, the
+smaller :class:`ArticulatedRecord` of the forward dynamics. The forward
+dynamics is written with 3-vectors and 3x3 blocks as tuples of scalars (held
+in registers): small numpy array operations in numba are slow. It replaced
+``M(q)^-1 (tau - C q' - g)`` by RNEA + CRBA + Cholesky (equal to rounding,
+tests/test_robots.py) and is faster (docs/multijoint.md, "Speed").
 """
 
 from __future__ import annotations
@@ -42,11 +49,44 @@ __all__ = [
     "crba",
     "bias_forces",
     "forward_dynamics",
-    "chol_solve",
+    "articulated_body",
+    "ArticulatedRecord",
     "MAX_ORDER",
 ]
 
 MAX_ORDER = 2  # highest time derivative carried by the jets
+
+
+class ArticulatedRecord(NamedTuple):
+    """What the articulated-body algorithm (:func:`forward_dynamics`) reads and writes.
+
+    The chain's data (shared with :class:`ChainRecord`, same arrays) plus the
+    algorithm's scratch. A record of its own because the simulation calls the
+    forward dynamics as a compiled function four times per RK4 step and
+    numba passes every array of a record argument field by field: this one
+    has 20 arrays, :class:`ChainRecord` over 40.
+    """
+
+    n: int
+    parent: np.ndarray
+    rot0: np.ndarray
+    rot_a: np.ndarray
+    rot_a2: np.ndarray
+    trans: np.ndarray
+    axis: np.ndarray
+    mass: np.ndarray
+    com: np.ndarray
+    gravity: np.ndarray
+    inertia: np.ndarray  # (n, 6) inertia about the COM, body frame, upper triangle (00 01 02 11 12 22)
+    w_frame: np.ndarray  # (n, 12) body pose in the base frame: rotation (9, row-major), origin (3)
+    w_s: np.ndarray  # (n, 6) joint motion S_i (angular, linear), base frame
+    w_v: np.ndarray  # (n, 6) spatial velocity (angular, linear), base frame
+    w_c: np.ndarray  # (n, 6) velocity-product acceleration
+    w_ia: np.ndarray  # (n, 21) articulated inertia: A (6, symmetric), B (9), C (6, symmetric)
+    w_pa: np.ndarray  # (n, 6) articulated bias force
+    w_u: np.ndarray  # (n, 6) U = IA S
+    w_d: np.ndarray  # (n, 2) D = S^T U, u = tau - S^T pA
+    w_acc: np.ndarray  # (n, 6) spatial acceleration
 
 
 class ChainRecord(NamedTuple):
@@ -79,8 +119,6 @@ class ChainRecord(NamedTuple):
     w_m: np.ndarray  # (K, n, 3) moment transmitted by joint i
     w_t: np.ndarray  # (6, K, 3) temporaries
     w_sc: np.ndarray  # (2, K) sin, cos jets
-    w_mass: np.ndarray  # (n, n) mass matrix
-    w_chol: np.ndarray  # (n, n) Cholesky factor
     # plain (order-0) scratch of the simulation's hot path, separate arrays (no views)
     p_rot: np.ndarray  # (n, 3, 3) R_i(q_i)
     p_w: np.ndarray  # (n, 3)
@@ -92,10 +130,8 @@ class ChainRecord(NamedTuple):
     p_io: np.ndarray  # (n, 3, 3) composite inertias about the body origins
     p_t: np.ndarray  # (3, 3)
     p_mc: np.ndarray  # (n,) composite masses
-    p_bias: np.ndarray  # (n,)
-    p_rhs: np.ndarray  # (n,)
     p_zero: np.ndarray  # (n,) zeros
-    p_tau: np.ndarray  # (n,)
+    aba: ArticulatedRecord  # the forward dynamics' own view (shares the arrays above)
 
 
 def _skew(a: np.ndarray) -> np.ndarray:
@@ -118,7 +154,7 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
     skews = np.array([_skew(a) for a in chain.axis]).reshape(n, 3, 3)
     rot_a = np.einsum("nij,njk->nik", chain.rotation, skews)
     rot_a2 = np.einsum("nij,njk->nik", rot_a, skews)
-    return ChainRecord(
+    data = dict(
         n=n,
         parent=np.ascontiguousarray(chain.parent, dtype=np.int64),
         rot0=np.ascontiguousarray(chain.rotation, dtype=np.float64),
@@ -128,8 +164,24 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         axis=np.ascontiguousarray(chain.axis, dtype=np.float64),
         mass=np.ascontiguousarray(chain.mass, dtype=np.float64),
         com=np.ascontiguousarray(chain.com, dtype=np.float64),
-        inertia=np.ascontiguousarray(chain.inertia, dtype=np.float64),
         gravity=np.asarray(gravity, dtype=np.float64).copy(),
+    )
+    aba = ArticulatedRecord(
+        **data,
+        inertia=np.ascontiguousarray(chain.inertia.reshape(n, 9)[:, [0, 1, 2, 4, 5, 8]], dtype=np.float64),
+        w_frame=np.zeros((n, 12)),
+        w_s=np.zeros((n, 6)),
+        w_v=np.zeros((n, 6)),
+        w_c=np.zeros((n, 6)),
+        w_ia=np.zeros((n, 21)),
+        w_pa=np.zeros((n, 6)),
+        w_u=np.zeros((n, 6)),
+        w_d=np.zeros((n, 2)),
+        w_acc=np.zeros((n, 6)),
+    )
+    return ChainRecord(
+        **data,
+        inertia=np.ascontiguousarray(chain.inertia, dtype=np.float64),
         w_rot=np.zeros((k, n, 3, 3)),
         w_w=np.zeros((k, n, 3)),
         w_wd=np.zeros((k, n, 3)),
@@ -138,8 +190,6 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         w_m=np.zeros((k, n, 3)),
         w_t=np.zeros((6, k, 3)),
         w_sc=np.zeros((2, k)),
-        w_mass=np.zeros((n, n)),
-        w_chol=np.zeros((n, n)),
         p_rot=np.zeros((n, 3, 3)),
         p_w=np.zeros((n, 3)),
         p_wd=np.zeros((n, 3)),
@@ -150,11 +200,10 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         p_io=np.zeros((n, 3, 3)),
         p_t=np.zeros((3, 3)),
         p_mc=np.zeros(n),
-        p_bias=np.zeros(n),
-        p_rhs=np.zeros(n),
         p_zero=np.zeros(n),
-        p_tau=np.zeros(n),
+        aba=aba,
     )
+
 
 
 # ---------------------------------------------------------------------------
@@ -602,42 +651,287 @@ def crba(c, q, mass):
     _crba0(c, mass)
 
 
+# ---------------------------------------------------------------------------
+# Articulated-body algorithm (forward dynamics of the simulation)
+# ---------------------------------------------------------------------------
+# Small fixed-size algebra on tuples (held in registers; no arrays, no allocation).
+# A 3x3 matrix is a 9-tuple in row-major order, a symmetric one a 6-tuple
+# (00, 01, 02, 11, 12, 22).
 @njit(cache=True, inline="always")
-def chol_solve(a, b, low, out):
-    """Solve ``a x = b`` for symmetric positive definite ``a`` by Cholesky.
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
-    ``low`` (n, n) is scratch for the factor; ``out`` receives ``x``.
+
+@njit(cache=True, inline="always")
+def _mv(m, v):
+    """``m v`` for a full 3x3 ``m``."""
+    return (
+        m[0] * v[0] + m[1] * v[1] + m[2] * v[2],
+        m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
+        m[6] * v[0] + m[7] * v[1] + m[8] * v[2],
+    )
+
+
+@njit(cache=True, inline="always")
+def _mtv(m, v):
+    """``m^T v`` for a full 3x3 ``m``."""
+    return (
+        m[0] * v[0] + m[3] * v[1] + m[6] * v[2],
+        m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
+        m[2] * v[0] + m[5] * v[1] + m[8] * v[2],
+    )
+
+
+@njit(cache=True, inline="always")
+def _sv(s, v):
+    """``s v`` for a symmetric 3x3 ``s``."""
+    return (
+        s[0] * v[0] + s[1] * v[1] + s[2] * v[2],
+        s[1] * v[0] + s[3] * v[1] + s[4] * v[2],
+        s[2] * v[0] + s[4] * v[1] + s[5] * v[2],
+    )
+
+
+@njit(cache=True, inline="always")
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True, inline="always")
+def _mm(a, b):
+    """``a b`` for full 3x3 ``a``, ``b``."""
+    return (
+        a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
+        a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+        a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+        a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
+        a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+        a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+        a[6] * b[0] + a[7] * b[3] + a[8] * b[6],
+        a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+        a[6] * b[2] + a[7] * b[5] + a[8] * b[8],
+    )
+
+
+@njit(cache=True, inline="always")
+def _rot_sym(r, s):
+    """``r s r^T`` (symmetric result) for full ``r`` and symmetric ``s``."""
+    t = (
+        r[0] * s[0] + r[1] * s[1] + r[2] * s[2],
+        r[0] * s[1] + r[1] * s[3] + r[2] * s[4],
+        r[0] * s[2] + r[1] * s[4] + r[2] * s[5],
+        r[3] * s[0] + r[4] * s[1] + r[5] * s[2],
+        r[3] * s[1] + r[4] * s[3] + r[5] * s[4],
+        r[3] * s[2] + r[4] * s[4] + r[5] * s[5],
+        r[6] * s[0] + r[7] * s[1] + r[8] * s[2],
+        r[6] * s[1] + r[7] * s[3] + r[8] * s[4],
+        r[6] * s[2] + r[7] * s[4] + r[8] * s[5],
+    )
+    return (
+        t[0] * r[0] + t[1] * r[1] + t[2] * r[2],
+        t[0] * r[3] + t[1] * r[4] + t[2] * r[5],
+        t[0] * r[6] + t[1] * r[7] + t[2] * r[8],
+        t[3] * r[3] + t[4] * r[4] + t[5] * r[5],
+        t[3] * r[6] + t[4] * r[7] + t[5] * r[8],
+        t[6] * r[6] + t[7] * r[7] + t[8] * r[8],
+    )
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def articulated_body(c, q, v, tau, qdd):
+    """Featherstone's articulated-body algorithm, in base coordinates.
+
+    Table 7.1 of Featherstone (2008) with every spatial quantity expressed in
+    the base frame at the base origin (his section 7.3, "ground
+    coordinates"): spatial vectors are ``(angular, linear)``, the linear part
+    the velocity of the body point at the base origin. Joint ``i`` moves along
+    ``S_i = (a_i, o_i x a_i)`` (axis ``a_i`` through the joint origin
+    ``o_i``, both in base coordinates), the velocity-product acceleration is
+    ``c_i = v_i x S_i q'_i``, and the articulated inertias and bias forces of
+    the children add to their parent's without a change of frame: the cost
+    per body is one composition of rotations and one rotation of the body's
+    inertia about its centre of mass (``Ic_w = R Ic R^T``, then the parallel
+    axis theorem to the base origin). An inertia is held in 3x3 blocks
+    ``[[A, B], [B^T, C]]`` (``A``, ``C`` symmetric). Gravity is the base
+    acceleration ``(0, -g)``. Results equal ``M(q)^-1 (tau - C(q, v) v - g(q))``
+    of the RNEA and CRBA (tested to rounding) at O(n) cost.
     """
-    n = a.shape[0]
+    n = c.n
+    fr, ss, sv, sc, ia, pa = c.w_frame, c.w_s, c.w_v, c.w_c, c.w_ia, c.w_pa
+    su, sd, sa = c.w_u, c.w_d, c.w_acc
+    # pass 1: poses, joint motions, velocities, velocity-product accelerations, rigid inertias, bias forces
     for i in range(n):
-        for j in range(i + 1):
-            s = a[i, j]
-            for k in range(j):
-                s -= low[i, k] * low[j, k]
-            if i == j:
-                low[i, i] = np.sqrt(s) if s > 0.0 else np.nan
-            else:
-                low[i, j] = s / low[j, j]
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= low[i, k] * out[k]
-        out[i] = s / low[i, i]
+        p = c.parent[i]
+        sq, cq = np.sin(q[i]), np.cos(q[i])
+        jr = (
+            c.rot0[i, 0, 0] + c.rot_a2[i, 0, 0] + sq * c.rot_a[i, 0, 0] - cq * c.rot_a2[i, 0, 0],
+            c.rot0[i, 0, 1] + c.rot_a2[i, 0, 1] + sq * c.rot_a[i, 0, 1] - cq * c.rot_a2[i, 0, 1],
+            c.rot0[i, 0, 2] + c.rot_a2[i, 0, 2] + sq * c.rot_a[i, 0, 2] - cq * c.rot_a2[i, 0, 2],
+            c.rot0[i, 1, 0] + c.rot_a2[i, 1, 0] + sq * c.rot_a[i, 1, 0] - cq * c.rot_a2[i, 1, 0],
+            c.rot0[i, 1, 1] + c.rot_a2[i, 1, 1] + sq * c.rot_a[i, 1, 1] - cq * c.rot_a2[i, 1, 1],
+            c.rot0[i, 1, 2] + c.rot_a2[i, 1, 2] + sq * c.rot_a[i, 1, 2] - cq * c.rot_a2[i, 1, 2],
+            c.rot0[i, 2, 0] + c.rot_a2[i, 2, 0] + sq * c.rot_a[i, 2, 0] - cq * c.rot_a2[i, 2, 0],
+            c.rot0[i, 2, 1] + c.rot_a2[i, 2, 1] + sq * c.rot_a[i, 2, 1] - cq * c.rot_a2[i, 2, 1],
+            c.rot0[i, 2, 2] + c.rot_a2[i, 2, 2] + sq * c.rot_a[i, 2, 2] - cq * c.rot_a2[i, 2, 2],
+        )  # joint rotation R_i(q_i), body -> parent (Rodrigues)
+        x = (c.trans[i, 0], c.trans[i, 1], c.trans[i, 2])
+        if p >= 0:
+            rp = (fr[p, 0], fr[p, 1], fr[p, 2], fr[p, 3], fr[p, 4], fr[p, 5], fr[p, 6], fr[p, 7], fr[p, 8])
+            r = _mm(rp, jr)  # body -> base
+            t = _mv(rp, x)
+            o = (fr[p, 9] + t[0], fr[p, 10] + t[1], fr[p, 11] + t[2])
+            wp = (sv[p, 0], sv[p, 1], sv[p, 2])
+            vp = (sv[p, 3], sv[p, 4], sv[p, 5])
+        else:
+            r = jr
+            o = x
+            wp = (0.0, 0.0, 0.0)
+            vp = (0.0, 0.0, 0.0)
+        for j in range(9):
+            fr[i, j] = r[j]
+        fr[i, 9], fr[i, 10], fr[i, 11] = o[0], o[1], o[2]
+        sn = _mv(r, (c.axis[i, 0], c.axis[i, 1], c.axis[i, 2]))
+        sf = _cross(o, sn)
+        ss[i, 0], ss[i, 1], ss[i, 2], ss[i, 3], ss[i, 4], ss[i, 5] = sn[0], sn[1], sn[2], sf[0], sf[1], sf[2]
+        qd = v[i]
+        jn = (sn[0] * qd, sn[1] * qd, sn[2] * qd)
+        jf = (sf[0] * qd, sf[1] * qd, sf[2] * qd)
+        w = (wp[0] + jn[0], wp[1] + jn[1], wp[2] + jn[2])
+        u = (vp[0] + jf[0], vp[1] + jf[1], vp[2] + jf[2])
+        sv[i, 0], sv[i, 1], sv[i, 2], sv[i, 3], sv[i, 4], sv[i, 5] = w[0], w[1], w[2], u[0], u[1], u[2]
+        # c = v x (S q'): (w x jn, w x jf + u x jn)
+        t1 = _cross(w, jn)
+        t2 = _cross(w, jf)
+        t3 = _cross(u, jn)
+        sc[i, 0], sc[i, 1], sc[i, 2] = t1[0], t1[1], t1[2]
+        sc[i, 3], sc[i, 4], sc[i, 5] = t2[0] + t3[0], t2[1] + t3[1], t2[2] + t3[2]
+        # rigid inertia at the base origin: A = R Ic R^T + m (|k|^2 1 - k k^T), B = m [k], C = m 1
+        m = c.mass[i]
+        t = _mv(r, (c.com[i, 0], c.com[i, 1], c.com[i, 2]))
+        k = (o[0] + t[0], o[1] + t[1], o[2] + t[2])
+        icw = _rot_sym(r, (c.inertia[i, 0], c.inertia[i, 1], c.inertia[i, 2],
+                           c.inertia[i, 3], c.inertia[i, 4], c.inertia[i, 5]))  # fmt: skip
+        mk = (m * k[0], m * k[1], m * k[2])
+        kk = _dot(mk, k)
+        aa = (
+            icw[0] + kk - mk[0] * k[0], icw[1] - mk[0] * k[1], icw[2] - mk[0] * k[2],
+            icw[3] + kk - mk[1] * k[1], icw[4] - mk[1] * k[2], icw[5] + kk - mk[2] * k[2],
+        )  # fmt: skip
+        # momentum h = I (w, u) = (A w + m k x u, m u - m k x w); bias force (w, u) x* h
+        t1 = _sv(aa, w)
+        t2 = _cross(mk, u)
+        hn = (t1[0] + t2[0], t1[1] + t2[1], t1[2] + t2[2])
+        t3 = _cross(mk, w)
+        hf = (m * u[0] - t3[0], m * u[1] - t3[1], m * u[2] - t3[2])
+        t1 = _cross(w, hn)
+        t2 = _cross(u, hf)
+        t3 = _cross(w, hf)
+        pa[i, 0], pa[i, 1], pa[i, 2] = t1[0] + t2[0], t1[1] + t2[1], t1[2] + t2[2]
+        pa[i, 3], pa[i, 4], pa[i, 5] = t3[0], t3[1], t3[2]
+        for j in range(6):
+            ia[i, j] = aa[j]
+        ia[i, 6], ia[i, 7], ia[i, 8] = 0.0, -mk[2], mk[1]
+        ia[i, 9], ia[i, 10], ia[i, 11] = mk[2], 0.0, -mk[0]
+        ia[i, 12], ia[i, 13], ia[i, 14] = -mk[1], mk[0], 0.0
+        ia[i, 15], ia[i, 16], ia[i, 17], ia[i, 18], ia[i, 19], ia[i, 20] = m, 0.0, 0.0, m, 0.0, m
+    # pass 2: articulated inertias and bias forces, tip to base (all in one frame: plain sums)
     for i in range(n - 1, -1, -1):
-        s = out[i]
-        for k in range(i + 1, n):
-            s -= low[k, i] * out[k]
-        out[i] = s / low[i, i]
+        aa = (ia[i, 0], ia[i, 1], ia[i, 2], ia[i, 3], ia[i, 4], ia[i, 5])
+        bb = (ia[i, 6], ia[i, 7], ia[i, 8], ia[i, 9], ia[i, 10], ia[i, 11], ia[i, 12], ia[i, 13], ia[i, 14])
+        cc = (ia[i, 15], ia[i, 16], ia[i, 17], ia[i, 18], ia[i, 19], ia[i, 20])
+        sn = (ss[i, 0], ss[i, 1], ss[i, 2])
+        sf = (ss[i, 3], ss[i, 4], ss[i, 5])
+        t1 = _sv(aa, sn)
+        t2 = _mv(bb, sf)
+        t3 = _mtv(bb, sn)
+        t4 = _sv(cc, sf)
+        un = (t1[0] + t2[0], t1[1] + t2[1], t1[2] + t2[2])  # U = IA S
+        uf = (t3[0] + t4[0], t3[1] + t4[1], t3[2] + t4[2])
+        d = _dot(sn, un) + _dot(sf, uf)
+        uu = tau[i] - (sn[0] * pa[i, 0] + sn[1] * pa[i, 1] + sn[2] * pa[i, 2]
+                       + sf[0] * pa[i, 3] + sf[1] * pa[i, 4] + sf[2] * pa[i, 5])  # fmt: skip
+        su[i, 0], su[i, 1], su[i, 2], su[i, 3], su[i, 4], su[i, 5] = un[0], un[1], un[2], uf[0], uf[1], uf[2]
+        sd[i, 0], sd[i, 1] = d, uu
+        p = c.parent[i]
+        if p < 0:
+            continue
+        di = 1.0 / d
+        # Ia = IA - U U^T / D
+        gn = (un[0] * di, un[1] * di, un[2] * di)
+        gf = (uf[0] * di, uf[1] * di, uf[2] * di)
+        aa = (
+            aa[0] - gn[0] * un[0], aa[1] - gn[0] * un[1], aa[2] - gn[0] * un[2],
+            aa[3] - gn[1] * un[1], aa[4] - gn[1] * un[2], aa[5] - gn[2] * un[2],
+        )  # fmt: skip
+        bb = (
+            bb[0] - gn[0] * uf[0], bb[1] - gn[0] * uf[1], bb[2] - gn[0] * uf[2],
+            bb[3] - gn[1] * uf[0], bb[4] - gn[1] * uf[1], bb[5] - gn[1] * uf[2],
+            bb[6] - gn[2] * uf[0], bb[7] - gn[2] * uf[1], bb[8] - gn[2] * uf[2],
+        )  # fmt: skip
+        cc = (
+            cc[0] - gf[0] * uf[0], cc[1] - gf[0] * uf[1], cc[2] - gf[0] * uf[2],
+            cc[3] - gf[1] * uf[1], cc[4] - gf[1] * uf[2], cc[5] - gf[2] * uf[2],
+        )  # fmt: skip
+        # pa = pA + Ia c + U u / D, added to the parent with Ia
+        cn = (sc[i, 0], sc[i, 1], sc[i, 2])
+        cf = (sc[i, 3], sc[i, 4], sc[i, 5])
+        t1 = _sv(aa, cn)
+        t2 = _mv(bb, cf)
+        t3 = _mtv(bb, cn)
+        t4 = _sv(cc, cf)
+        pa[p, 0] += pa[i, 0] + t1[0] + t2[0] + gn[0] * uu
+        pa[p, 1] += pa[i, 1] + t1[1] + t2[1] + gn[1] * uu
+        pa[p, 2] += pa[i, 2] + t1[2] + t2[2] + gn[2] * uu
+        pa[p, 3] += pa[i, 3] + t3[0] + t4[0] + gf[0] * uu
+        pa[p, 4] += pa[i, 4] + t3[1] + t4[1] + gf[1] * uu
+        pa[p, 5] += pa[i, 5] + t3[2] + t4[2] + gf[2] * uu
+        for j in range(6):
+            ia[p, j] += aa[j]
+            ia[p, 15 + j] += cc[j]
+        for j in range(9):
+            ia[p, 6 + j] += bb[j]
+    # pass 3: accelerations, base to tip
+    for i in range(n):
+        p = c.parent[i]
+        if p >= 0:
+            a0, a1, a2, a3, a4, a5 = sa[p, 0], sa[p, 1], sa[p, 2], sa[p, 3], sa[p, 4], sa[p, 5]
+        else:
+            a0, a1, a2 = 0.0, 0.0, 0.0
+            a3, a4, a5 = -c.gravity[0], -c.gravity[1], -c.gravity[2]
+        a0 += sc[i, 0]
+        a1 += sc[i, 1]
+        a2 += sc[i, 2]
+        a3 += sc[i, 3]
+        a4 += sc[i, 4]
+        a5 += sc[i, 5]
+        acc = (
+            sd[i, 1]
+            - su[i, 0] * a0 - su[i, 1] * a1 - su[i, 2] * a2
+            - su[i, 3] * a3 - su[i, 4] * a4 - su[i, 5] * a5
+        ) / sd[i, 0]  # fmt: skip
+        qdd[i] = acc
+        sa[i, 0] = a0 + ss[i, 0] * acc
+        sa[i, 1] = a1 + ss[i, 1] * acc
+        sa[i, 2] = a2 + ss[i, 2] * acc
+        sa[i, 3] = a3 + ss[i, 3] * acc
+        sa[i, 4] = a4 + ss[i, 4] * acc
+        sa[i, 5] = a5 + ss[i, 5] * acc
 
 
 @njit(cache=True, inline="always")
 def forward_dynamics(c, q, v, tau, qdd):
-    """Joint accelerations ``qdd = M(q)^-1 (tau - C(q, v) v - g(q))`` (rad/s^2)."""
-    h = c.p_bias
-    _rotations(c, q)  # once for both recursions
-    _rnea0(c, v, c.p_zero, True, h)
-    rhs = c.p_rhs
-    for i in range(c.n):
-        rhs[i] = tau[i] - h[i]
-    _crba0(c, c.w_mass)
-    chol_solve(c.w_mass, rhs, c.w_chol, qdd)
+    """Joint accelerations ``qdd = M(q)^-1 (tau - C(q, v) v - g(q))`` (rad/s^2), by the ABA.
+
+    Parameters
+    ----------
+    c : ChainRecord
+    q, v : ndarray, shape (n,)
+        Joint positions (rad) and velocities (rad/s).
+    tau : ndarray, shape (n,)
+        Joint torques, N m.
+    qdd : ndarray, shape (n,)
+        Output accelerations, rad/s^2.
+
+    Allocates nothing (scratch in ``c``); compiles with ``_nrt=False``.
+    """
+    articulated_body(c.aba, q, v, tau, qdd)

@@ -298,12 +298,12 @@ def _kind_of(rigid):
 
 # The rigid forward dynamics: two overloads, one per kind, each returning ``None`` for the other
 # (numba then tries the next). The closed-form two-link kind is inlined: the call overhead
-# dominates its cost. The chain kind stays a call: inlining the recursive algorithms into the RK4
-# step makes the step slower (measured). One overload with a cost-model callable deciding per call
-# site did the same at run time, but numba then types the whole chain body again at every call
-# site of every caller: compiling the UR5's RK4 step took 358 s against 47 s as two overloads
-# (load 4, fresh cache); the step is the same code, a call to the chain's forward dynamics
-# (13.2 us per UR5 RK4 step measured after the change).
+# dominates its cost. The chain kind inlines only a call: chain.forward_dynamics calls the compiled
+# articulated-body algorithm (chain.articulated_body, not inlined) on the record's small
+# ArticulatedRecord. Inlining the recursive algorithm itself into the RK4 step made the step slower
+# (measured with the RNEA/CRBA path), and one overload with a cost-model callable deciding per call
+# site made numba type the whole chain body again at every call site of every caller (compiling
+# the UR5's RK4 step took 358 s against 47 s as two overloads, load 4, fresh cache).
 @overload(_rigid_forward, inline="always")
 def _ol_rigid_forward_closed_form(rigid, q, v, tau, qdd):
     if _kind_of(rigid) == "two-link":
@@ -311,7 +311,7 @@ def _ol_rigid_forward_closed_form(rigid, q, v, tau, qdd):
     return None
 
 
-@overload(_rigid_forward)
+@overload(_rigid_forward, inline="always")
 def _ol_rigid_forward_chain(rigid, q, v, tau, qdd):
     if _kind_of(rigid) == "chain":
         return lambda rigid, q, v, tau, qdd: _chain.forward_dynamics(rigid, q, v, tau, qdd)
