@@ -57,6 +57,14 @@ __all__ = [
 MAX_ORDER = 2  # highest time derivative carried by the jets
 
 
+# Columns of ArticulatedRecord.work, per body (one row per body): pose in the base frame (rotation,
+# 9 row-major, then origin, 3); joint motion S_i (angular, linear); spatial velocity; velocity-product
+# acceleration c_i; articulated inertia (A: 6, upper triangle 00 01 02 11 12 22; B: 9 row-major; C: 6);
+# articulated bias force; U = IA S; D = S^T U and u = tau - S^T pA; spatial acceleration. One array
+# instead of nine: numba passes every array of a record argument field by field at each call.
+_FRAME, _S, _V, _C, _IA, _PA, _U, _D, _ACC, _WORK = 0, 12, 18, 24, 30, 51, 57, 63, 65, 71
+
+
 class ArticulatedRecord(NamedTuple):
     """What the articulated-body algorithm (:func:`forward_dynamics`) reads and writes.
 
@@ -64,29 +72,18 @@ class ArticulatedRecord(NamedTuple):
     algorithm's scratch. A record of its own because the simulation calls the
     forward dynamics as a compiled function four times per RK4 step and
     numba passes every array of a record argument field by field: this one
-    has 20 arrays, :class:`ChainRecord` over 40.
+    has 8 arrays, :class:`ChainRecord` over 30.
     """
 
     n: int
     parent: np.ndarray
-    rot0: np.ndarray
-    rot_a: np.ndarray
-    rot_a2: np.ndarray
-    trans: np.ndarray
-    axis: np.ndarray
+    rot: np.ndarray  # (n, 3, 3) K_i: joint frame of body i at q_i = 0 -> joint frame of its parent
+    trans: np.ndarray  # (n, 3) joint origin in the parent's joint frame, m
     mass: np.ndarray
-    com: np.ndarray
+    com: np.ndarray  # (n, 3) centre of mass in the joint frame, m
     gravity: np.ndarray
-    inertia: np.ndarray  # (n, 6) inertia about the COM, body frame, upper triangle (00 01 02 11 12 22)
-    w_frame: np.ndarray  # (n, 12) body pose in the base frame: rotation (9, row-major), origin (3)
-    w_s: np.ndarray  # (n, 6) joint motion S_i (angular, linear), base frame
-    w_v: np.ndarray  # (n, 6) spatial velocity (angular, linear), base frame
-    w_c: np.ndarray  # (n, 6) velocity-product acceleration
-    w_ia: np.ndarray  # (n, 21) articulated inertia: A (6, symmetric), B (9), C (6, symmetric)
-    w_pa: np.ndarray  # (n, 6) articulated bias force
-    w_u: np.ndarray  # (n, 6) U = IA S
-    w_d: np.ndarray  # (n, 2) D = S^T U, u = tau - S^T pA
-    w_acc: np.ndarray  # (n, 6) spatial acceleration
+    inertia: np.ndarray  # (n, 6) inertia about the COM, joint frame, upper triangle (00 01 02 11 12 22)
+    work: np.ndarray  # (n, 71) scratch, columns at the offsets _FRAME .. _ACC below
 
 
 class ChainRecord(NamedTuple):
@@ -138,6 +135,43 @@ def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
+def _axis_frame(a: np.ndarray) -> np.ndarray:
+    """A rotation ``Q`` with ``Q e_z = a`` (columns ``b1, a x b1, a``) for the unit vector ``a``."""
+    a = np.asarray(a, dtype=np.float64)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b1 = np.cross(helper, a)
+    b1 /= np.linalg.norm(b1)
+    return np.column_stack([b1, np.cross(a, b1), a])
+
+
+def _joint_frames(chain: Chain) -> dict:
+    """The chain in joint frames (the body frame rotated so that the joint axis is ``z``).
+
+    With ``Q_i e_z = a_i`` the body-to-parent rotation ``R0_i Rot(a_i, q)``
+    becomes ``K_i Rz(q)``, ``K_i = Q_p^T R0_i Q_i`` (``Q_p = 1`` at the
+    base): the ABA's :class:`ArticulatedRecord` fields ``rot`` (``K_i``),
+    ``trans`` (``Q_p^T`` times the joint origin), ``com`` and ``inertia``
+    (upper triangle) in these frames.
+    """
+    n = chain.n
+    q = np.array([_axis_frame(a / np.linalg.norm(a)) for a in chain.axis]).reshape(n, 3, 3)
+    rot, trans, com, inertia = np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 6))
+    for i in range(n):
+        qp = q[chain.parent[i]] if chain.parent[i] >= 0 else np.eye(3)
+        rot[i] = qp.T @ chain.rotation[i] @ q[i]
+        trans[i] = qp.T @ chain.translation[i]
+        com[i] = q[i].T @ chain.com[i]
+        ic = q[i].T @ chain.inertia[i] @ q[i]
+        inertia[i] = ic[0, 0], ic[0, 1], ic[0, 2], ic[1, 1], ic[1, 2], ic[2, 2]
+    return dict(
+        rot=rot,
+        trans=trans,
+        mass=np.ascontiguousarray(chain.mass, dtype=np.float64),
+        com=com,
+        inertia=inertia,
+    )
+
+
 def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
     """Build the compiled record of ``chain``.
 
@@ -167,17 +201,11 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         gravity=np.asarray(gravity, dtype=np.float64).copy(),
     )
     aba = ArticulatedRecord(
-        **data,
-        inertia=np.ascontiguousarray(chain.inertia.reshape(n, 9)[:, [0, 1, 2, 4, 5, 8]], dtype=np.float64),
-        w_frame=np.zeros((n, 12)),
-        w_s=np.zeros((n, 6)),
-        w_v=np.zeros((n, 6)),
-        w_c=np.zeros((n, 6)),
-        w_ia=np.zeros((n, 21)),
-        w_pa=np.zeros((n, 6)),
-        w_u=np.zeros((n, 6)),
-        w_d=np.zeros((n, 2)),
-        w_acc=np.zeros((n, 6)),
+        n=n,
+        parent=data["parent"],
+        gravity=data["gravity"],
+        **_joint_frames(chain),
+        work=np.zeros((n, _WORK)),
     )
     return ChainRecord(
         **data,
@@ -203,7 +231,6 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         p_zero=np.zeros(n),
         aba=aba,
     )
-
 
 
 # ---------------------------------------------------------------------------
@@ -658,6 +685,22 @@ def crba(c, q, mass):
 # A 3x3 matrix is a 9-tuple in row-major order, a symmetric one a 6-tuple
 # (00, 01, 02, 11, 12, 22).
 @njit(cache=True, inline="always")
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True, inline="always")
+def _get3(a, i, j):
+    """``(a[i, j], a[i, j + 1], a[i, j + 2])``."""
+    return (a[i, j], a[i, j + 1], a[i, j + 2])
+
+
+@njit(cache=True, inline="always")
+def _set3(a, i, j, t):
+    a[i, j], a[i, j + 1], a[i, j + 2] = t[0], t[1], t[2]
+
+
+@njit(cache=True, inline="always")
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
@@ -757,58 +800,55 @@ def articulated_body(c, q, v, tau, qdd):
     of the RNEA and CRBA (tested to rounding) at O(n) cost.
     """
     n = c.n
-    fr, ss, sv, sc, ia, pa = c.w_frame, c.w_s, c.w_v, c.w_c, c.w_ia, c.w_pa
-    su, sd, sa = c.w_u, c.w_d, c.w_acc
+    wk = c.work
     # pass 1: poses, joint motions, velocities, velocity-product accelerations, rigid inertias, bias forces
     for i in range(n):
         p = c.parent[i]
         sq, cq = np.sin(q[i]), np.cos(q[i])
-        jr = (
-            c.rot0[i, 0, 0] + c.rot_a2[i, 0, 0] + sq * c.rot_a[i, 0, 0] - cq * c.rot_a2[i, 0, 0],
-            c.rot0[i, 0, 1] + c.rot_a2[i, 0, 1] + sq * c.rot_a[i, 0, 1] - cq * c.rot_a2[i, 0, 1],
-            c.rot0[i, 0, 2] + c.rot_a2[i, 0, 2] + sq * c.rot_a[i, 0, 2] - cq * c.rot_a2[i, 0, 2],
-            c.rot0[i, 1, 0] + c.rot_a2[i, 1, 0] + sq * c.rot_a[i, 1, 0] - cq * c.rot_a2[i, 1, 0],
-            c.rot0[i, 1, 1] + c.rot_a2[i, 1, 1] + sq * c.rot_a[i, 1, 1] - cq * c.rot_a2[i, 1, 1],
-            c.rot0[i, 1, 2] + c.rot_a2[i, 1, 2] + sq * c.rot_a[i, 1, 2] - cq * c.rot_a2[i, 1, 2],
-            c.rot0[i, 2, 0] + c.rot_a2[i, 2, 0] + sq * c.rot_a[i, 2, 0] - cq * c.rot_a2[i, 2, 0],
-            c.rot0[i, 2, 1] + c.rot_a2[i, 2, 1] + sq * c.rot_a[i, 2, 1] - cq * c.rot_a2[i, 2, 1],
-            c.rot0[i, 2, 2] + c.rot_a2[i, 2, 2] + sq * c.rot_a[i, 2, 2] - cq * c.rot_a2[i, 2, 2],
-        )  # joint rotation R_i(q_i), body -> parent (Rodrigues)
         x = (c.trans[i, 0], c.trans[i, 1], c.trans[i, 2])
+        kr = (
+            c.rot[i, 0, 0], c.rot[i, 0, 1], c.rot[i, 0, 2],
+            c.rot[i, 1, 0], c.rot[i, 1, 1], c.rot[i, 1, 2],
+            c.rot[i, 2, 0], c.rot[i, 2, 1], c.rot[i, 2, 2],
+        )  # fmt: skip
         if p >= 0:
-            rp = (fr[p, 0], fr[p, 1], fr[p, 2], fr[p, 3], fr[p, 4], fr[p, 5], fr[p, 6], fr[p, 7], fr[p, 8])
-            r = _mm(rp, jr)  # body -> base
+            rp = _get3(wk, p, _FRAME) + _get3(wk, p, _FRAME + 3) + _get3(wk, p, _FRAME + 6)
+            kr = _mm(rp, kr)
             t = _mv(rp, x)
-            o = (fr[p, 9] + t[0], fr[p, 10] + t[1], fr[p, 11] + t[2])
-            wp = (sv[p, 0], sv[p, 1], sv[p, 2])
-            vp = (sv[p, 3], sv[p, 4], sv[p, 5])
+            o = _add(_get3(wk, p, _FRAME + 9), t)
+            wp = _get3(wk, p, _V)
+            vp = _get3(wk, p, _V + 3)
         else:
-            r = jr
             o = x
             wp = (0.0, 0.0, 0.0)
             vp = (0.0, 0.0, 0.0)
+        # body -> base rotation (R_p K_i) Rz(q_i); the joint axis is its third column
+        r = (
+            cq * kr[0] + sq * kr[1], cq * kr[1] - sq * kr[0], kr[2],
+            cq * kr[3] + sq * kr[4], cq * kr[4] - sq * kr[3], kr[5],
+            cq * kr[6] + sq * kr[7], cq * kr[7] - sq * kr[6], kr[8],
+        )  # fmt: skip
         for j in range(9):
-            fr[i, j] = r[j]
-        fr[i, 9], fr[i, 10], fr[i, 11] = o[0], o[1], o[2]
-        sn = _mv(r, (c.axis[i, 0], c.axis[i, 1], c.axis[i, 2]))
+            wk[i, _FRAME + j] = r[j]
+        _set3(wk, i, _FRAME + 9, o)
+        sn = (r[2], r[5], r[8])
         sf = _cross(o, sn)
-        ss[i, 0], ss[i, 1], ss[i, 2], ss[i, 3], ss[i, 4], ss[i, 5] = sn[0], sn[1], sn[2], sf[0], sf[1], sf[2]
+        _set3(wk, i, _S, sn)
+        _set3(wk, i, _S + 3, sf)
         qd = v[i]
         jn = (sn[0] * qd, sn[1] * qd, sn[2] * qd)
         jf = (sf[0] * qd, sf[1] * qd, sf[2] * qd)
-        w = (wp[0] + jn[0], wp[1] + jn[1], wp[2] + jn[2])
-        u = (vp[0] + jf[0], vp[1] + jf[1], vp[2] + jf[2])
-        sv[i, 0], sv[i, 1], sv[i, 2], sv[i, 3], sv[i, 4], sv[i, 5] = w[0], w[1], w[2], u[0], u[1], u[2]
+        w = _add(wp, jn)
+        u = _add(vp, jf)
+        _set3(wk, i, _V, w)
+        _set3(wk, i, _V + 3, u)
         # c = v x (S q'): (w x jn, w x jf + u x jn)
-        t1 = _cross(w, jn)
-        t2 = _cross(w, jf)
-        t3 = _cross(u, jn)
-        sc[i, 0], sc[i, 1], sc[i, 2] = t1[0], t1[1], t1[2]
-        sc[i, 3], sc[i, 4], sc[i, 5] = t2[0] + t3[0], t2[1] + t3[1], t2[2] + t3[2]
+        _set3(wk, i, _C, _cross(w, jn))
+        _set3(wk, i, _C + 3, _add(_cross(w, jf), _cross(u, jn)))
         # rigid inertia at the base origin: A = R Ic R^T + m (|k|^2 1 - k k^T), B = m [k], C = m 1
         m = c.mass[i]
         t = _mv(r, (c.com[i, 0], c.com[i, 1], c.com[i, 2]))
-        k = (o[0] + t[0], o[1] + t[1], o[2] + t[2])
+        k = _add(o, t)
         icw = _rot_sym(r, (c.inertia[i, 0], c.inertia[i, 1], c.inertia[i, 2],
                            c.inertia[i, 3], c.inertia[i, 4], c.inertia[i, 5]))  # fmt: skip
         mk = (m * k[0], m * k[1], m * k[2])
@@ -820,38 +860,38 @@ def articulated_body(c, q, v, tau, qdd):
         # momentum h = I (w, u) = (A w + m k x u, m u - m k x w); bias force (w, u) x* h
         t1 = _sv(aa, w)
         t2 = _cross(mk, u)
-        hn = (t1[0] + t2[0], t1[1] + t2[1], t1[2] + t2[2])
+        hn = _add(t1, t2)
         t3 = _cross(mk, w)
         hf = (m * u[0] - t3[0], m * u[1] - t3[1], m * u[2] - t3[2])
-        t1 = _cross(w, hn)
-        t2 = _cross(u, hf)
-        t3 = _cross(w, hf)
-        pa[i, 0], pa[i, 1], pa[i, 2] = t1[0] + t2[0], t1[1] + t2[1], t1[2] + t2[2]
-        pa[i, 3], pa[i, 4], pa[i, 5] = t3[0], t3[1], t3[2]
+        _set3(wk, i, _PA, _add(_cross(w, hn), _cross(u, hf)))
+        _set3(wk, i, _PA + 3, _cross(w, hf))
         for j in range(6):
-            ia[i, j] = aa[j]
-        ia[i, 6], ia[i, 7], ia[i, 8] = 0.0, -mk[2], mk[1]
-        ia[i, 9], ia[i, 10], ia[i, 11] = mk[2], 0.0, -mk[0]
-        ia[i, 12], ia[i, 13], ia[i, 14] = -mk[1], mk[0], 0.0
-        ia[i, 15], ia[i, 16], ia[i, 17], ia[i, 18], ia[i, 19], ia[i, 20] = m, 0.0, 0.0, m, 0.0, m
+            wk[i, _IA + j] = aa[j]
+        _set3(wk, i, _IA + 6, (0.0, -mk[2], mk[1]))
+        _set3(wk, i, _IA + 9, (mk[2], 0.0, -mk[0]))
+        _set3(wk, i, _IA + 12, (-mk[1], mk[0], 0.0))
+        _set3(wk, i, _IA + 15, (m, 0.0, 0.0))
+        _set3(wk, i, _IA + 18, (m, 0.0, m))
     # pass 2: articulated inertias and bias forces, tip to base (all in one frame: plain sums)
     for i in range(n - 1, -1, -1):
-        aa = (ia[i, 0], ia[i, 1], ia[i, 2], ia[i, 3], ia[i, 4], ia[i, 5])
-        bb = (ia[i, 6], ia[i, 7], ia[i, 8], ia[i, 9], ia[i, 10], ia[i, 11], ia[i, 12], ia[i, 13], ia[i, 14])
-        cc = (ia[i, 15], ia[i, 16], ia[i, 17], ia[i, 18], ia[i, 19], ia[i, 20])
-        sn = (ss[i, 0], ss[i, 1], ss[i, 2])
-        sf = (ss[i, 3], ss[i, 4], ss[i, 5])
+        aa = _get3(wk, i, _IA) + _get3(wk, i, _IA + 3)
+        bb = _get3(wk, i, _IA + 6) + _get3(wk, i, _IA + 9) + _get3(wk, i, _IA + 12)
+        cc = _get3(wk, i, _IA + 15) + _get3(wk, i, _IA + 18)
+        sn = _get3(wk, i, _S)
+        sf = _get3(wk, i, _S + 3)
         t1 = _sv(aa, sn)
         t2 = _mv(bb, sf)
         t3 = _mtv(bb, sn)
         t4 = _sv(cc, sf)
-        un = (t1[0] + t2[0], t1[1] + t2[1], t1[2] + t2[2])  # U = IA S
-        uf = (t3[0] + t4[0], t3[1] + t4[1], t3[2] + t4[2])
+        un = _add(t1, t2)  # U = IA S
+        uf = _add(t3, t4)
         d = _dot(sn, un) + _dot(sf, uf)
-        uu = tau[i] - (sn[0] * pa[i, 0] + sn[1] * pa[i, 1] + sn[2] * pa[i, 2]
-                       + sf[0] * pa[i, 3] + sf[1] * pa[i, 4] + sf[2] * pa[i, 5])  # fmt: skip
-        su[i, 0], su[i, 1], su[i, 2], su[i, 3], su[i, 4], su[i, 5] = un[0], un[1], un[2], uf[0], uf[1], uf[2]
-        sd[i, 0], sd[i, 1] = d, uu
+        pn = _get3(wk, i, _PA)
+        pf = _get3(wk, i, _PA + 3)
+        uu = tau[i] - _dot(sn, pn) - _dot(sf, pf)
+        _set3(wk, i, _U, un)
+        _set3(wk, i, _U + 3, uf)
+        wk[i, _D], wk[i, _D + 1] = d, uu
         p = c.parent[i]
         if p < 0:
             continue
@@ -873,49 +913,34 @@ def articulated_body(c, q, v, tau, qdd):
             cc[3] - gf[1] * uf[1], cc[4] - gf[1] * uf[2], cc[5] - gf[2] * uf[2],
         )  # fmt: skip
         # pa = pA + Ia c + U u / D, added to the parent with Ia
-        cn = (sc[i, 0], sc[i, 1], sc[i, 2])
-        cf = (sc[i, 3], sc[i, 4], sc[i, 5])
+        cn = _get3(wk, i, _C)
+        cf = _get3(wk, i, _C + 3)
         t1 = _sv(aa, cn)
         t2 = _mv(bb, cf)
         t3 = _mtv(bb, cn)
         t4 = _sv(cc, cf)
-        pa[p, 0] += pa[i, 0] + t1[0] + t2[0] + gn[0] * uu
-        pa[p, 1] += pa[i, 1] + t1[1] + t2[1] + gn[1] * uu
-        pa[p, 2] += pa[i, 2] + t1[2] + t2[2] + gn[2] * uu
-        pa[p, 3] += pa[i, 3] + t3[0] + t4[0] + gf[0] * uu
-        pa[p, 4] += pa[i, 4] + t3[1] + t4[1] + gf[1] * uu
-        pa[p, 5] += pa[i, 5] + t3[2] + t4[2] + gf[2] * uu
+        for j in range(3):
+            wk[p, _PA + j] += pn[j] + t1[j] + t2[j] + gn[j] * uu
+            wk[p, _PA + 3 + j] += pf[j] + t3[j] + t4[j] + gf[j] * uu
         for j in range(6):
-            ia[p, j] += aa[j]
-            ia[p, 15 + j] += cc[j]
+            wk[p, _IA + j] += aa[j]
+            wk[p, _IA + 15 + j] += cc[j]
         for j in range(9):
-            ia[p, 6 + j] += bb[j]
+            wk[p, _IA + 6 + j] += bb[j]
     # pass 3: accelerations, base to tip
     for i in range(n):
         p = c.parent[i]
         if p >= 0:
-            a0, a1, a2, a3, a4, a5 = sa[p, 0], sa[p, 1], sa[p, 2], sa[p, 3], sa[p, 4], sa[p, 5]
+            an = _add(_get3(wk, p, _ACC), _get3(wk, i, _C))
+            af = _add(_get3(wk, p, _ACC + 3), _get3(wk, i, _C + 3))
         else:
-            a0, a1, a2 = 0.0, 0.0, 0.0
-            a3, a4, a5 = -c.gravity[0], -c.gravity[1], -c.gravity[2]
-        a0 += sc[i, 0]
-        a1 += sc[i, 1]
-        a2 += sc[i, 2]
-        a3 += sc[i, 3]
-        a4 += sc[i, 4]
-        a5 += sc[i, 5]
-        acc = (
-            sd[i, 1]
-            - su[i, 0] * a0 - su[i, 1] * a1 - su[i, 2] * a2
-            - su[i, 3] * a3 - su[i, 4] * a4 - su[i, 5] * a5
-        ) / sd[i, 0]  # fmt: skip
+            an = _get3(wk, i, _C)
+            af = _add((-c.gravity[0], -c.gravity[1], -c.gravity[2]), _get3(wk, i, _C + 3))
+        acc = (wk[i, _D + 1] - _dot(_get3(wk, i, _U), an) - _dot(_get3(wk, i, _U + 3), af)) / wk[i, _D]
         qdd[i] = acc
-        sa[i, 0] = a0 + ss[i, 0] * acc
-        sa[i, 1] = a1 + ss[i, 1] * acc
-        sa[i, 2] = a2 + ss[i, 2] * acc
-        sa[i, 3] = a3 + ss[i, 3] * acc
-        sa[i, 4] = a4 + ss[i, 4] * acc
-        sa[i, 5] = a5 + ss[i, 5] * acc
+        for j in range(3):
+            wk[i, _ACC + j] = an[j] + wk[i, _S + j] * acc
+            wk[i, _ACC + 3 + j] = af[j] + wk[i, _S + 3 + j] * acc
 
 
 @njit(cache=True, inline="always")
