@@ -4,11 +4,11 @@ The recursive Newton-Euler algorithm (RNEA, inverse dynamics), the
 composite-rigid-body algorithm (CRBA, joint-space mass matrix) and the
 articulated-body algorithm (ABA, forward dynamics, the simulation's hot path)
 follow Featherstone, *Rigid Body Dynamics Algorithms* (Springer 2008), Table
-5.1 (RNEA), Table 6.2 (CRBA) and Table 7.1 (ABA, here in base coordinates,
-his section 7.3). The RNEA is written with 3-vectors in body
-coordinates (angular velocity ``w``, angular acceleration ``wd``, linear
-acceleration of the frame origin ``vd``; gravity enters as a base
-acceleration ``-g``); the CRBA uses 6x6 spatial inertias and motion
+5.1 (RNEA), Table 6.2 (CRBA) and Table 7.1 (ABA, here in base
+coordinates). The RNEA is written with 3-vectors in body coordinates
+(angular velocity ``w``, angular acceleration ``wd``, linear acceleration
+of the frame origin ``vd``; gravity enters as a base acceleration ``-g``);
+the CRBA uses 6x6 spatial inertias and motion
 transforms.
 
 **Time derivatives.** The exact inverse dynamics of the elastic-joint robot
@@ -20,7 +20,7 @@ Leibniz's rule ``(ab)^(k) = sum_j C(k,j) a^(j) b^(k-j)``; ``sin``/``cos`` of a
 joint angle use Faa di Bruno's formula. This is forward-mode automatic
 differentiation in time (univariate Taylor arithmetic): exact to rounding,
 no finite differences, no step size. With ``order = 0`` it is the plain RNEA
-used in the simulation.
+(:func:`rnea`, :func:`bias_forces`).
 
 The record passed to the compiled code is :class:`ChainRecord`, built from a
 :class:`~flexjoint.robots.urdf.Chain` by :func:`chain_record`; it carries
@@ -68,11 +68,12 @@ _FRAME, _S, _V, _C, _IA, _PA, _U, _D, _ACC, _WORK = 0, 12, 18, 24, 30, 51, 57, 6
 class ArticulatedRecord(NamedTuple):
     """What the articulated-body algorithm (:func:`forward_dynamics`) reads and writes.
 
-    The chain's data (shared with :class:`ChainRecord`, same arrays) plus the
-    algorithm's scratch. A record of its own because the simulation calls the
-    forward dynamics as a compiled function four times per RK4 step and
-    numba passes every array of a record argument field by field: this one
-    has 8 arrays, :class:`ChainRecord` over 30.
+    The chain's data in joint frames (body frames rotated so that each joint
+    axis is ``z``, see :func:`_joint_frames`) plus the algorithm's scratch. A
+    record of its own because the simulation calls the forward dynamics as a
+    compiled function four times per RK4 step and numba passes every array of
+    a record argument field by field: this one has 8 arrays,
+    :class:`ChainRecord` 29.
     """
 
     n: int
@@ -785,9 +786,9 @@ def articulated_body(c, q, v, tau, qdd):
     """Featherstone's articulated-body algorithm, in base coordinates.
 
     Table 7.1 of Featherstone (2008) with every spatial quantity expressed in
-    the base frame at the base origin (his section 7.3, "ground
-    coordinates"): spatial vectors are ``(angular, linear)``, the linear part
-    the velocity of the body point at the base origin. Joint ``i`` moves along
+    the base frame at the base origin ("ground coordinates"): spatial
+    vectors are ``(angular, linear)``, the linear part the velocity of the
+    body point at the base origin. Joint ``i`` moves along
     ``S_i = (a_i, o_i x a_i)`` (axis ``a_i`` through the joint origin
     ``o_i``, both in base coordinates), the velocity-product acceleration is
     ``c_i = v_i x S_i q'_i``, and the articulated inertias and bias forces of
@@ -798,6 +799,14 @@ def articulated_body(c, q, v, tau, qdd):
     ``[[A, B], [B^T, C]]`` (``A``, ``C`` symmetric). Gravity is the base
     acceleration ``(0, -g)``. Results equal ``M(q)^-1 (tau - C(q, v) v - g(q))``
     of the RNEA and CRBA (tested to rounding) at O(n) cost.
+
+    Parameters
+    ----------
+    c : ArticulatedRecord
+    q, v, tau : ndarray, shape (n,)
+        Joint positions (rad), velocities (rad/s), torques (N m).
+    qdd : ndarray, shape (n,)
+        Output accelerations, rad/s^2.
     """
     n = c.n
     wk = c.work
