@@ -1,12 +1,14 @@
-"""Compiled rigid-body dynamics of a chain of revolute joints (RNEA, CRBA).
+"""Compiled rigid-body dynamics of a chain of revolute joints (RNEA, CRBA, ABA).
 
-The recursive Newton-Euler algorithm (RNEA, inverse dynamics) and the
-composite-rigid-body algorithm (CRBA, joint-space mass matrix) follow
-Featherstone, *Rigid Body Dynamics Algorithms* (Springer 2008), Table 5.1
-(RNEA) and Table 6.2 (CRBA). The RNEA is written with 3-vectors in body
-coordinates (angular velocity ``w``, angular acceleration ``wd``, linear
-acceleration of the frame origin ``vd``; gravity enters as a base
-acceleration ``-g``); the CRBA uses 6x6 spatial inertias and motion
+The recursive Newton-Euler algorithm (RNEA, inverse dynamics), the
+composite-rigid-body algorithm (CRBA, joint-space mass matrix) and the
+articulated-body algorithm (ABA, forward dynamics, the simulation's hot path)
+follow Featherstone, *Rigid Body Dynamics Algorithms* (Springer 2008), Table
+5.1 (RNEA), Table 6.2 (CRBA) and Table 7.1 (ABA, here in base
+coordinates). The RNEA is written with 3-vectors in body coordinates
+(angular velocity ``w``, angular acceleration ``wd``, linear acceleration
+of the frame origin ``vd``; gravity enters as a base acceleration ``-g``);
+the CRBA uses 6x6 spatial inertias and motion
 transforms.
 
 **Time derivatives.** The exact inverse dynamics of the elastic-joint robot
@@ -18,11 +20,16 @@ Leibniz's rule ``(ab)^(k) = sum_j C(k,j) a^(j) b^(k-j)``; ``sin``/``cos`` of a
 joint angle use Faa di Bruno's formula. This is forward-mode automatic
 differentiation in time (univariate Taylor arithmetic): exact to rounding,
 no finite differences, no step size. With ``order = 0`` it is the plain RNEA
-used in the simulation.
+(:func:`rnea`, :func:`bias_forces`).
 
 The record passed to the compiled code is :class:`ChainRecord`, built from a
 :class:`~flexjoint.robots.urdf.Chain` by :func:`chain_record`; it carries
-its own scratch arrays (one record per thread).
+its own scratch arrays (one record per thread) and, as its field ``aba``, the
+smaller :class:`ArticulatedRecord` of the forward dynamics. The forward
+dynamics is written with 3-vectors and 3x3 blocks as tuples of scalars (held
+in registers): small numpy array operations in numba are slow. It replaced
+``M(q)^-1 (tau - C q' - g)`` by RNEA + CRBA + Cholesky (equal to rounding,
+tests/test_robots.py) and is faster (docs/multijoint.md, "Speed").
 """
 
 from __future__ import annotations
@@ -42,11 +49,42 @@ __all__ = [
     "crba",
     "bias_forces",
     "forward_dynamics",
-    "chol_solve",
+    "articulated_body",
+    "ArticulatedRecord",
     "MAX_ORDER",
 ]
 
 MAX_ORDER = 2  # highest time derivative carried by the jets
+
+
+# Columns of ArticulatedRecord.work, per body (one row per body): pose in the base frame (rotation,
+# 9 row-major, then origin, 3); joint motion S_i (angular, linear); spatial velocity; velocity-product
+# acceleration c_i; articulated inertia (A: 6, upper triangle 00 01 02 11 12 22; B: 9 row-major; C: 6);
+# articulated bias force; U = IA S; D = S^T U and u = tau - S^T pA; spatial acceleration. One array
+# instead of nine: numba passes every array of a record argument field by field at each call.
+_FRAME, _S, _V, _C, _IA, _PA, _U, _D, _ACC, _WORK = 0, 12, 18, 24, 30, 51, 57, 63, 65, 71
+
+
+class ArticulatedRecord(NamedTuple):
+    """What the articulated-body algorithm (:func:`forward_dynamics`) reads and writes.
+
+    The chain's data in joint frames (body frames rotated so that each joint
+    axis is ``z``, see :func:`_joint_frames`) plus the algorithm's scratch. A
+    record of its own because the simulation calls the forward dynamics as a
+    compiled function four times per RK4 step and numba passes every array of
+    a record argument field by field: this one has 8 arrays,
+    :class:`ChainRecord` 29.
+    """
+
+    n: int
+    parent: np.ndarray
+    rot: np.ndarray  # (n, 3, 3) K_i: joint frame of body i at q_i = 0 -> joint frame of its parent
+    trans: np.ndarray  # (n, 3) joint origin in the parent's joint frame, m
+    mass: np.ndarray
+    com: np.ndarray  # (n, 3) centre of mass in the joint frame, m
+    gravity: np.ndarray
+    inertia: np.ndarray  # (n, 6) inertia about the COM, joint frame, upper triangle (00 01 02 11 12 22)
+    work: np.ndarray  # (n, 71) scratch, columns at the offsets _FRAME .. _ACC below
 
 
 class ChainRecord(NamedTuple):
@@ -79,8 +117,6 @@ class ChainRecord(NamedTuple):
     w_m: np.ndarray  # (K, n, 3) moment transmitted by joint i
     w_t: np.ndarray  # (6, K, 3) temporaries
     w_sc: np.ndarray  # (2, K) sin, cos jets
-    w_mass: np.ndarray  # (n, n) mass matrix
-    w_chol: np.ndarray  # (n, n) Cholesky factor
     # plain (order-0) scratch of the simulation's hot path, separate arrays (no views)
     p_rot: np.ndarray  # (n, 3, 3) R_i(q_i)
     p_w: np.ndarray  # (n, 3)
@@ -92,14 +128,49 @@ class ChainRecord(NamedTuple):
     p_io: np.ndarray  # (n, 3, 3) composite inertias about the body origins
     p_t: np.ndarray  # (3, 3)
     p_mc: np.ndarray  # (n,) composite masses
-    p_bias: np.ndarray  # (n,)
-    p_rhs: np.ndarray  # (n,)
     p_zero: np.ndarray  # (n,) zeros
-    p_tau: np.ndarray  # (n,)
+    aba: ArticulatedRecord  # the forward dynamics' own view (shares the arrays above)
 
 
 def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _axis_frame(a: np.ndarray) -> np.ndarray:
+    """A rotation ``Q`` with ``Q e_z = a`` (columns ``b1, a x b1, a``) for the unit vector ``a``."""
+    a = np.asarray(a, dtype=np.float64)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b1 = np.cross(helper, a)
+    b1 /= np.linalg.norm(b1)
+    return np.column_stack([b1, np.cross(a, b1), a])
+
+
+def _joint_frames(chain: Chain) -> dict:
+    """The chain in joint frames (the body frame rotated so that the joint axis is ``z``).
+
+    With ``Q_i e_z = a_i`` the body-to-parent rotation ``R0_i Rot(a_i, q)``
+    becomes ``K_i Rz(q)``, ``K_i = Q_p^T R0_i Q_i`` (``Q_p = 1`` at the
+    base): the ABA's :class:`ArticulatedRecord` fields ``rot`` (``K_i``),
+    ``trans`` (``Q_p^T`` times the joint origin), ``com`` and ``inertia``
+    (upper triangle) in these frames.
+    """
+    n = chain.n
+    q = np.array([_axis_frame(a / np.linalg.norm(a)) for a in chain.axis]).reshape(n, 3, 3)
+    rot, trans, com, inertia = np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 6))
+    for i in range(n):
+        qp = q[chain.parent[i]] if chain.parent[i] >= 0 else np.eye(3)
+        rot[i] = qp.T @ chain.rotation[i] @ q[i]
+        trans[i] = qp.T @ chain.translation[i]
+        com[i] = q[i].T @ chain.com[i]
+        ic = q[i].T @ chain.inertia[i] @ q[i]
+        inertia[i] = ic[0, 0], ic[0, 1], ic[0, 2], ic[1, 1], ic[1, 2], ic[2, 2]
+    return dict(
+        rot=rot,
+        trans=trans,
+        mass=np.ascontiguousarray(chain.mass, dtype=np.float64),
+        com=com,
+        inertia=inertia,
+    )
 
 
 def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
@@ -118,7 +189,7 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
     skews = np.array([_skew(a) for a in chain.axis]).reshape(n, 3, 3)
     rot_a = np.einsum("nij,njk->nik", chain.rotation, skews)
     rot_a2 = np.einsum("nij,njk->nik", rot_a, skews)
-    return ChainRecord(
+    data = dict(
         n=n,
         parent=np.ascontiguousarray(chain.parent, dtype=np.int64),
         rot0=np.ascontiguousarray(chain.rotation, dtype=np.float64),
@@ -128,8 +199,18 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         axis=np.ascontiguousarray(chain.axis, dtype=np.float64),
         mass=np.ascontiguousarray(chain.mass, dtype=np.float64),
         com=np.ascontiguousarray(chain.com, dtype=np.float64),
-        inertia=np.ascontiguousarray(chain.inertia, dtype=np.float64),
         gravity=np.asarray(gravity, dtype=np.float64).copy(),
+    )
+    aba = ArticulatedRecord(
+        n=n,
+        parent=data["parent"],
+        gravity=data["gravity"],
+        **_joint_frames(chain),
+        work=np.zeros((n, _WORK)),
+    )
+    return ChainRecord(
+        **data,
+        inertia=np.ascontiguousarray(chain.inertia, dtype=np.float64),
         w_rot=np.zeros((k, n, 3, 3)),
         w_w=np.zeros((k, n, 3)),
         w_wd=np.zeros((k, n, 3)),
@@ -138,8 +219,6 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         w_m=np.zeros((k, n, 3)),
         w_t=np.zeros((6, k, 3)),
         w_sc=np.zeros((2, k)),
-        w_mass=np.zeros((n, n)),
-        w_chol=np.zeros((n, n)),
         p_rot=np.zeros((n, 3, 3)),
         p_w=np.zeros((n, 3)),
         p_wd=np.zeros((n, 3)),
@@ -150,10 +229,8 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         p_io=np.zeros((n, 3, 3)),
         p_t=np.zeros((3, 3)),
         p_mc=np.zeros(n),
-        p_bias=np.zeros(n),
-        p_rhs=np.zeros(n),
         p_zero=np.zeros(n),
-        p_tau=np.zeros(n),
+        aba=aba,
     )
 
 
@@ -602,42 +679,293 @@ def crba(c, q, mass):
     _crba0(c, mass)
 
 
+# ---------------------------------------------------------------------------
+# Articulated-body algorithm (forward dynamics of the simulation)
+# ---------------------------------------------------------------------------
+# Small fixed-size algebra on tuples (held in registers; no arrays, no allocation).
+# A 3x3 matrix is a 9-tuple in row-major order, a symmetric one a 6-tuple
+# (00, 01, 02, 11, 12, 22).
 @njit(cache=True, inline="always")
-def chol_solve(a, b, low, out):
-    """Solve ``a x = b`` for symmetric positive definite ``a`` by Cholesky.
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
-    ``low`` (n, n) is scratch for the factor; ``out`` receives ``x``.
+
+@njit(cache=True, inline="always")
+def _get3(a, i, j):
+    """``(a[i, j], a[i, j + 1], a[i, j + 2])``."""
+    return (a[i, j], a[i, j + 1], a[i, j + 2])
+
+
+@njit(cache=True, inline="always")
+def _set3(a, i, j, t):
+    a[i, j], a[i, j + 1], a[i, j + 2] = t[0], t[1], t[2]
+
+
+@njit(cache=True, inline="always")
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True, inline="always")
+def _mv(m, v):
+    """``m v`` for a full 3x3 ``m``."""
+    return (
+        m[0] * v[0] + m[1] * v[1] + m[2] * v[2],
+        m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
+        m[6] * v[0] + m[7] * v[1] + m[8] * v[2],
+    )
+
+
+@njit(cache=True, inline="always")
+def _mtv(m, v):
+    """``m^T v`` for a full 3x3 ``m``."""
+    return (
+        m[0] * v[0] + m[3] * v[1] + m[6] * v[2],
+        m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
+        m[2] * v[0] + m[5] * v[1] + m[8] * v[2],
+    )
+
+
+@njit(cache=True, inline="always")
+def _sv(s, v):
+    """``s v`` for a symmetric 3x3 ``s``."""
+    return (
+        s[0] * v[0] + s[1] * v[1] + s[2] * v[2],
+        s[1] * v[0] + s[3] * v[1] + s[4] * v[2],
+        s[2] * v[0] + s[4] * v[1] + s[5] * v[2],
+    )
+
+
+@njit(cache=True, inline="always")
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True, inline="always")
+def _mm(a, b):
+    """``a b`` for full 3x3 ``a``, ``b``."""
+    return (
+        a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
+        a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+        a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+        a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
+        a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+        a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+        a[6] * b[0] + a[7] * b[3] + a[8] * b[6],
+        a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+        a[6] * b[2] + a[7] * b[5] + a[8] * b[8],
+    )
+
+
+@njit(cache=True, inline="always")
+def _rot_sym(r, s):
+    """``r s r^T`` (symmetric result) for full ``r`` and symmetric ``s``."""
+    t = (
+        r[0] * s[0] + r[1] * s[1] + r[2] * s[2],
+        r[0] * s[1] + r[1] * s[3] + r[2] * s[4],
+        r[0] * s[2] + r[1] * s[4] + r[2] * s[5],
+        r[3] * s[0] + r[4] * s[1] + r[5] * s[2],
+        r[3] * s[1] + r[4] * s[3] + r[5] * s[4],
+        r[3] * s[2] + r[4] * s[4] + r[5] * s[5],
+        r[6] * s[0] + r[7] * s[1] + r[8] * s[2],
+        r[6] * s[1] + r[7] * s[3] + r[8] * s[4],
+        r[6] * s[2] + r[7] * s[4] + r[8] * s[5],
+    )
+    return (
+        t[0] * r[0] + t[1] * r[1] + t[2] * r[2],
+        t[0] * r[3] + t[1] * r[4] + t[2] * r[5],
+        t[0] * r[6] + t[1] * r[7] + t[2] * r[8],
+        t[3] * r[3] + t[4] * r[4] + t[5] * r[5],
+        t[3] * r[6] + t[4] * r[7] + t[5] * r[8],
+        t[6] * r[6] + t[7] * r[7] + t[8] * r[8],
+    )
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def articulated_body(c, q, v, tau, qdd):
+    """Featherstone's articulated-body algorithm, in base coordinates.
+
+    Table 7.1 of Featherstone (2008) with every spatial quantity expressed in
+    the base frame at the base origin ("ground coordinates"): spatial
+    vectors are ``(angular, linear)``, the linear part the velocity of the
+    body point at the base origin. Joint ``i`` moves along
+    ``S_i = (a_i, o_i x a_i)`` (axis ``a_i`` through the joint origin
+    ``o_i``, both in base coordinates), the velocity-product acceleration is
+    ``c_i = v_i x S_i q'_i``, and the articulated inertias and bias forces of
+    the children add to their parent's without a change of frame: the cost
+    per body is one composition of rotations and one rotation of the body's
+    inertia about its centre of mass (``Ic_w = R Ic R^T``, then the parallel
+    axis theorem to the base origin). An inertia is held in 3x3 blocks
+    ``[[A, B], [B^T, C]]`` (``A``, ``C`` symmetric). Gravity is the base
+    acceleration ``(0, -g)``. Results equal ``M(q)^-1 (tau - C(q, v) v - g(q))``
+    of the RNEA and CRBA (tested to rounding) at O(n) cost.
+
+    Parameters
+    ----------
+    c : ArticulatedRecord
+    q, v, tau : ndarray, shape (n,)
+        Joint positions (rad), velocities (rad/s), torques (N m).
+    qdd : ndarray, shape (n,)
+        Output accelerations, rad/s^2.
     """
-    n = a.shape[0]
+    n = c.n
+    wk = c.work
+    # pass 1: poses, joint motions, velocities, velocity-product accelerations, rigid inertias, bias forces
     for i in range(n):
-        for j in range(i + 1):
-            s = a[i, j]
-            for k in range(j):
-                s -= low[i, k] * low[j, k]
-            if i == j:
-                low[i, i] = np.sqrt(s) if s > 0.0 else np.nan
-            else:
-                low[i, j] = s / low[j, j]
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= low[i, k] * out[k]
-        out[i] = s / low[i, i]
+        p = c.parent[i]
+        sq, cq = np.sin(q[i]), np.cos(q[i])
+        x = (c.trans[i, 0], c.trans[i, 1], c.trans[i, 2])
+        kr = (
+            c.rot[i, 0, 0], c.rot[i, 0, 1], c.rot[i, 0, 2],
+            c.rot[i, 1, 0], c.rot[i, 1, 1], c.rot[i, 1, 2],
+            c.rot[i, 2, 0], c.rot[i, 2, 1], c.rot[i, 2, 2],
+        )  # fmt: skip
+        if p >= 0:
+            rp = _get3(wk, p, _FRAME) + _get3(wk, p, _FRAME + 3) + _get3(wk, p, _FRAME + 6)
+            kr = _mm(rp, kr)
+            t = _mv(rp, x)
+            o = _add(_get3(wk, p, _FRAME + 9), t)
+            wp = _get3(wk, p, _V)
+            vp = _get3(wk, p, _V + 3)
+        else:
+            o = x
+            wp = (0.0, 0.0, 0.0)
+            vp = (0.0, 0.0, 0.0)
+        # body -> base rotation (R_p K_i) Rz(q_i); the joint axis is its third column
+        r = (
+            cq * kr[0] + sq * kr[1], cq * kr[1] - sq * kr[0], kr[2],
+            cq * kr[3] + sq * kr[4], cq * kr[4] - sq * kr[3], kr[5],
+            cq * kr[6] + sq * kr[7], cq * kr[7] - sq * kr[6], kr[8],
+        )  # fmt: skip
+        for j in range(9):
+            wk[i, _FRAME + j] = r[j]
+        _set3(wk, i, _FRAME + 9, o)
+        sn = (r[2], r[5], r[8])
+        sf = _cross(o, sn)
+        _set3(wk, i, _S, sn)
+        _set3(wk, i, _S + 3, sf)
+        qd = v[i]
+        jn = (sn[0] * qd, sn[1] * qd, sn[2] * qd)
+        jf = (sf[0] * qd, sf[1] * qd, sf[2] * qd)
+        w = _add(wp, jn)
+        u = _add(vp, jf)
+        _set3(wk, i, _V, w)
+        _set3(wk, i, _V + 3, u)
+        # c = v x (S q'): (w x jn, w x jf + u x jn)
+        _set3(wk, i, _C, _cross(w, jn))
+        _set3(wk, i, _C + 3, _add(_cross(w, jf), _cross(u, jn)))
+        # rigid inertia at the base origin: A = R Ic R^T + m (|k|^2 1 - k k^T), B = m [k], C = m 1
+        m = c.mass[i]
+        t = _mv(r, (c.com[i, 0], c.com[i, 1], c.com[i, 2]))
+        k = _add(o, t)
+        icw = _rot_sym(r, (c.inertia[i, 0], c.inertia[i, 1], c.inertia[i, 2],
+                           c.inertia[i, 3], c.inertia[i, 4], c.inertia[i, 5]))  # fmt: skip
+        mk = (m * k[0], m * k[1], m * k[2])
+        kk = _dot(mk, k)
+        aa = (
+            icw[0] + kk - mk[0] * k[0], icw[1] - mk[0] * k[1], icw[2] - mk[0] * k[2],
+            icw[3] + kk - mk[1] * k[1], icw[4] - mk[1] * k[2], icw[5] + kk - mk[2] * k[2],
+        )  # fmt: skip
+        # momentum h = I (w, u) = (A w + m k x u, m u - m k x w); bias force (w, u) x* h
+        t1 = _sv(aa, w)
+        t2 = _cross(mk, u)
+        hn = _add(t1, t2)
+        t3 = _cross(mk, w)
+        hf = (m * u[0] - t3[0], m * u[1] - t3[1], m * u[2] - t3[2])
+        _set3(wk, i, _PA, _add(_cross(w, hn), _cross(u, hf)))
+        _set3(wk, i, _PA + 3, _cross(w, hf))
+        for j in range(6):
+            wk[i, _IA + j] = aa[j]
+        _set3(wk, i, _IA + 6, (0.0, -mk[2], mk[1]))
+        _set3(wk, i, _IA + 9, (mk[2], 0.0, -mk[0]))
+        _set3(wk, i, _IA + 12, (-mk[1], mk[0], 0.0))
+        _set3(wk, i, _IA + 15, (m, 0.0, 0.0))
+        _set3(wk, i, _IA + 18, (m, 0.0, m))
+    # pass 2: articulated inertias and bias forces, tip to base (all in one frame: plain sums)
     for i in range(n - 1, -1, -1):
-        s = out[i]
-        for k in range(i + 1, n):
-            s -= low[k, i] * out[k]
-        out[i] = s / low[i, i]
+        aa = _get3(wk, i, _IA) + _get3(wk, i, _IA + 3)
+        bb = _get3(wk, i, _IA + 6) + _get3(wk, i, _IA + 9) + _get3(wk, i, _IA + 12)
+        cc = _get3(wk, i, _IA + 15) + _get3(wk, i, _IA + 18)
+        sn = _get3(wk, i, _S)
+        sf = _get3(wk, i, _S + 3)
+        t1 = _sv(aa, sn)
+        t2 = _mv(bb, sf)
+        t3 = _mtv(bb, sn)
+        t4 = _sv(cc, sf)
+        un = _add(t1, t2)  # U = IA S
+        uf = _add(t3, t4)
+        d = _dot(sn, un) + _dot(sf, uf)
+        pn = _get3(wk, i, _PA)
+        pf = _get3(wk, i, _PA + 3)
+        uu = tau[i] - _dot(sn, pn) - _dot(sf, pf)
+        _set3(wk, i, _U, un)
+        _set3(wk, i, _U + 3, uf)
+        wk[i, _D], wk[i, _D + 1] = d, uu
+        p = c.parent[i]
+        if p < 0:
+            continue
+        di = 1.0 / d
+        # Ia = IA - U U^T / D
+        gn = (un[0] * di, un[1] * di, un[2] * di)
+        gf = (uf[0] * di, uf[1] * di, uf[2] * di)
+        aa = (
+            aa[0] - gn[0] * un[0], aa[1] - gn[0] * un[1], aa[2] - gn[0] * un[2],
+            aa[3] - gn[1] * un[1], aa[4] - gn[1] * un[2], aa[5] - gn[2] * un[2],
+        )  # fmt: skip
+        bb = (
+            bb[0] - gn[0] * uf[0], bb[1] - gn[0] * uf[1], bb[2] - gn[0] * uf[2],
+            bb[3] - gn[1] * uf[0], bb[4] - gn[1] * uf[1], bb[5] - gn[1] * uf[2],
+            bb[6] - gn[2] * uf[0], bb[7] - gn[2] * uf[1], bb[8] - gn[2] * uf[2],
+        )  # fmt: skip
+        cc = (
+            cc[0] - gf[0] * uf[0], cc[1] - gf[0] * uf[1], cc[2] - gf[0] * uf[2],
+            cc[3] - gf[1] * uf[1], cc[4] - gf[1] * uf[2], cc[5] - gf[2] * uf[2],
+        )  # fmt: skip
+        # pa = pA + Ia c + U u / D, added to the parent with Ia
+        cn = _get3(wk, i, _C)
+        cf = _get3(wk, i, _C + 3)
+        t1 = _sv(aa, cn)
+        t2 = _mv(bb, cf)
+        t3 = _mtv(bb, cn)
+        t4 = _sv(cc, cf)
+        for j in range(3):
+            wk[p, _PA + j] += pn[j] + t1[j] + t2[j] + gn[j] * uu
+            wk[p, _PA + 3 + j] += pf[j] + t3[j] + t4[j] + gf[j] * uu
+        for j in range(6):
+            wk[p, _IA + j] += aa[j]
+            wk[p, _IA + 15 + j] += cc[j]
+        for j in range(9):
+            wk[p, _IA + 6 + j] += bb[j]
+    # pass 3: accelerations, base to tip
+    for i in range(n):
+        p = c.parent[i]
+        if p >= 0:
+            an = _add(_get3(wk, p, _ACC), _get3(wk, i, _C))
+            af = _add(_get3(wk, p, _ACC + 3), _get3(wk, i, _C + 3))
+        else:
+            an = _get3(wk, i, _C)
+            af = _add((-c.gravity[0], -c.gravity[1], -c.gravity[2]), _get3(wk, i, _C + 3))
+        acc = (wk[i, _D + 1] - _dot(_get3(wk, i, _U), an) - _dot(_get3(wk, i, _U + 3), af)) / wk[i, _D]
+        qdd[i] = acc
+        for j in range(3):
+            wk[i, _ACC + j] = an[j] + wk[i, _S + j] * acc
+            wk[i, _ACC + 3 + j] = af[j] + wk[i, _S + 3 + j] * acc
 
 
 @njit(cache=True, inline="always")
 def forward_dynamics(c, q, v, tau, qdd):
-    """Joint accelerations ``qdd = M(q)^-1 (tau - C(q, v) v - g(q))`` (rad/s^2)."""
-    h = c.p_bias
-    _rotations(c, q)  # once for both recursions
-    _rnea0(c, v, c.p_zero, True, h)
-    rhs = c.p_rhs
-    for i in range(c.n):
-        rhs[i] = tau[i] - h[i]
-    _crba0(c, c.w_mass)
-    chol_solve(c.w_mass, rhs, c.w_chol, qdd)
+    """Joint accelerations ``qdd = M(q)^-1 (tau - C(q, v) v - g(q))`` (rad/s^2), by the ABA.
+
+    Parameters
+    ----------
+    c : ChainRecord
+    q, v : ndarray, shape (n,)
+        Joint positions (rad) and velocities (rad/s).
+    tau : ndarray, shape (n,)
+        Joint torques, N m.
+    qdd : ndarray, shape (n,)
+        Output accelerations, rad/s^2.
+
+    Allocates nothing (scratch in ``c``); compiles with ``_nrt=False``.
+    """
+    articulated_body(c.aba, q, v, tau, qdd)
