@@ -2,7 +2,7 @@
 
 * :mod:`~flexjoint.robots.twolink` -- two-link planar arm, closed-form ``M``, ``C q'``, ``g``;
 * :mod:`~flexjoint.robots.urdf` -- URDF reader to a :class:`Chain` of revolute joints;
-* :mod:`~flexjoint.robots.chain` -- compiled RNEA / CRBA (Featherstone) on such chains;
+* :mod:`~flexjoint.robots.chain` -- compiled RNEA, CRBA and ABA (Featherstone) on such chains;
 * :mod:`~flexjoint.robots.elastic` -- the elastic-joint robot: compiled RHS, RK4, exact
   inverse dynamics with q as flat output;
 * :mod:`~flexjoint.robots.models` -- the robots shipped as package data.

@@ -17,7 +17,7 @@ theta'_1..theta'_n]``; input ``u`` (length n), N m. For n = 1 this is the
 single-link plant's ``[q, q_dot, q_m, q_m_dot]``.
 
 The rigid-body part is a registered *kind*: ``"two-link"`` (closed form,
-:mod:`flexjoint.robots.twolink`) or ``"chain"`` (RNEA/CRBA on a URDF chain,
+:mod:`flexjoint.robots.twolink`) or ``"chain"`` (RNEA/CRBA/ABA on a URDF chain,
 :mod:`flexjoint.robots.chain`). :class:`ElasticRobot` is the component (a
 frozen dataclass); :meth:`ElasticRobot.record` builds the typed record
 :class:`RobotRecord` passed to the compiled functions ``rhs``, ``rk4_step``,
