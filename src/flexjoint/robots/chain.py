@@ -63,6 +63,8 @@ MAX_ORDER = 2  # highest time derivative carried by the jets
 # articulated bias force; U = IA S; D = S^T U and u = tau - S^T pA; spatial acceleration. One array
 # instead of nine: numba passes every array of a record argument field by field at each call.
 _FRAME, _S, _V, _C, _IA, _PA, _U, _D, _ACC, _WORK = 0, 12, 18, 24, 30, 51, 57, 63, 65, 71
+# Columns of ArticulatedRecord.body: one array of constants, for the same reason.
+_ROT, _TRANS, _MASS, _COM, _INERTIA, _BODY = 0, 9, 12, 13, 16, 22
 
 
 class ArticulatedRecord(NamedTuple):
@@ -72,18 +74,18 @@ class ArticulatedRecord(NamedTuple):
     axis is ``z``, see :func:`_joint_frames`) plus the algorithm's scratch. A
     record of its own because the simulation calls the forward dynamics as a
     compiled function four times per RK4 step and numba passes every array of
-    a record argument field by field: this one has 8 arrays,
+    a record argument field by field: this one has 4 arrays,
     :class:`ChainRecord` 29.
     """
 
     n: int
     parent: np.ndarray
-    rot: np.ndarray  # (n, 3, 3) K_i: joint frame of body i at q_i = 0 -> joint frame of its parent
-    trans: np.ndarray  # (n, 3) joint origin in the parent's joint frame, m
-    mass: np.ndarray
-    com: np.ndarray  # (n, 3) centre of mass in the joint frame, m
+    #: (n, 22) the bodies' constants in joint frames, columns at the offsets _ROT .. _INERTIA: K_i
+    #: (joint frame of body i at q_i = 0 -> joint frame of its parent, 9 row-major), the joint origin
+    #: in the parent's joint frame (m), the mass (kg), the centre of mass (m) and the inertia about it
+    #: (kg m^2, upper triangle 00 01 02 11 12 22), in the joint frame
+    body: np.ndarray
     gravity: np.ndarray
-    inertia: np.ndarray  # (n, 6) inertia about the COM, joint frame, upper triangle (00 01 02 11 12 22)
     work: np.ndarray  # (n, 71) scratch, columns at the offsets _FRAME .. _ACC below
 
 
@@ -150,9 +152,10 @@ def _joint_frames(chain: Chain) -> dict:
 
     With ``Q_i e_z = a_i`` the body-to-parent rotation ``R0_i Rot(a_i, q)``
     becomes ``K_i Rz(q)``, ``K_i = Q_p^T R0_i Q_i`` (``Q_p = 1`` at the
-    base): the ABA's :class:`ArticulatedRecord` fields ``rot`` (``K_i``),
-    ``trans`` (``Q_p^T`` times the joint origin), ``com`` and ``inertia``
-    (upper triangle) in these frames.
+    base): ``rot`` (``K_i``), ``trans`` (``Q_p^T`` times the joint origin),
+    ``mass``, ``com`` and ``inertia`` (upper triangle) in these frames, which
+    :func:`chain_record` packs into the columns of :class:`ArticulatedRecord`'s
+    ``body``.
     """
     n = chain.n
     q = np.array([_axis_frame(a / np.linalg.norm(a)) for a in chain.axis]).reshape(n, 3, 3)
@@ -201,13 +204,15 @@ def chain_record(chain: Chain, gravity=(0.0, 0.0, -9.81)) -> ChainRecord:
         com=np.ascontiguousarray(chain.com, dtype=np.float64),
         gravity=np.asarray(gravity, dtype=np.float64).copy(),
     )
-    aba = ArticulatedRecord(
-        n=n,
-        parent=data["parent"],
-        gravity=data["gravity"],
-        **_joint_frames(chain),
-        work=np.zeros((n, _WORK)),
-    )
+    frames = _joint_frames(chain)
+    body = np.zeros((n, _BODY))
+    body[:, _ROT:_TRANS] = frames["rot"].reshape(n, 9)
+    body[:, _TRANS:_MASS] = frames["trans"]
+    body[:, _MASS] = frames["mass"]
+    body[:, _COM:_INERTIA] = frames["com"]
+    body[:, _INERTIA:_BODY] = frames["inertia"]
+    aba = ArticulatedRecord(n=n, parent=data["parent"], body=body, gravity=data["gravity"],
+                            work=np.zeros((n, _WORK)))
     return ChainRecord(
         **data,
         inertia=np.ascontiguousarray(chain.inertia, dtype=np.float64),
@@ -814,12 +819,9 @@ def articulated_body(c, q, v, tau, qdd):
     for i in range(n):
         p = c.parent[i]
         sq, cq = np.sin(q[i]), np.cos(q[i])
-        x = (c.trans[i, 0], c.trans[i, 1], c.trans[i, 2])
-        kr = (
-            c.rot[i, 0, 0], c.rot[i, 0, 1], c.rot[i, 0, 2],
-            c.rot[i, 1, 0], c.rot[i, 1, 1], c.rot[i, 1, 2],
-            c.rot[i, 2, 0], c.rot[i, 2, 1], c.rot[i, 2, 2],
-        )  # fmt: skip
+        bd = c.body
+        x = _get3(bd, i, _TRANS)
+        kr = _get3(bd, i, _ROT) + _get3(bd, i, _ROT + 3) + _get3(bd, i, _ROT + 6)
         if p >= 0:
             rp = _get3(wk, p, _FRAME) + _get3(wk, p, _FRAME + 3) + _get3(wk, p, _FRAME + 6)
             kr = _mm(rp, kr)
@@ -855,11 +857,10 @@ def articulated_body(c, q, v, tau, qdd):
         _set3(wk, i, _C, _cross(w, jn))
         _set3(wk, i, _C + 3, _add(_cross(w, jf), _cross(u, jn)))
         # rigid inertia at the base origin: A = R Ic R^T + m (|k|^2 1 - k k^T), B = m [k], C = m 1
-        m = c.mass[i]
-        t = _mv(r, (c.com[i, 0], c.com[i, 1], c.com[i, 2]))
+        m = bd[i, _MASS]
+        t = _mv(r, _get3(bd, i, _COM))
         k = _add(o, t)
-        icw = _rot_sym(r, (c.inertia[i, 0], c.inertia[i, 1], c.inertia[i, 2],
-                           c.inertia[i, 3], c.inertia[i, 4], c.inertia[i, 5]))  # fmt: skip
+        icw = _rot_sym(r, _get3(bd, i, _INERTIA) + _get3(bd, i, _INERTIA + 3))
         mk = (m * k[0], m * k[1], m * k[2])
         kk = _dot(mk, k)
         aa = (
