@@ -323,7 +323,7 @@ class ControllerRuntime:
             Under ``on_fault="raise"``, for a refused measurement (module
             docstring); the runtime is left exactly as before the call.
         """
-        t = self.k * self._m * self._h  # self.t, before the sample advances k
+        t = self.t  # before the sample advances k
         u_hat, u_c, cause = self.step_raw(x_meas)
         if self._nu > 1:
             return StepOutput(t, u_hat, u_c, bool(np.any(cause != 0)), tuple(CAUSES[c] for c in cause),
