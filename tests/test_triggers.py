@@ -251,3 +251,44 @@ def test_engine_events_are_where_the_rule_says(rule):
         assert res.u_c[k] == held
     assert res.metrics["updates"] == n_events
     assert 1 < n_events < len(res.t) - 1   # it does save updates, and it does update
+
+
+# ---------------------------------------------------------------------------
+# the rule bank: one compiled engine per controller for every built-in rule
+# ---------------------------------------------------------------------------
+def test_every_built_in_rule_has_the_same_engine_record_type():
+    import numba
+
+    from flexjoint.triggers import BANK_RULES, MixedTrigger, Periodic, engine_record
+
+    rules = [k() for k in BANK_RULES] + [
+        Periodic(every=3), MixedTrigger(eps_s=0.5, compare="applied", external_mode="rising"),
+        SwitchingThreshold(delta=0.2, m1=0.02, m=0.1, D=1.0, min_inter_event=0.005)]
+    assert {type(r) for r in rules} == set(BANK_RULES)
+    assert set(BANK_RULES) == {TRIGGERS[n] for n in TRIGGERS
+                               if TRIGGERS[n].ACTUATORS == 1 and TRIGGERS.has(TRIGGERS[n], "check")
+                               and TRIGGERS[n].__module__.startswith("flexjoint.")}
+    types = {numba.typeof(engine_record(r)) for r in rules}
+    assert len(types) == 1, types
+    # the active rule's own record (and nothing else of it) is what its check will read
+    for r in rules:
+        bank = engine_record(r)
+        assert bank.rules[bank.active] == r.record()
+
+
+def test_switching_rules_does_not_compile_another_engine():
+    from flexjoint.sim.engine import run_kernel
+
+    cfg = fj.load_preset("paper-tuned-v1", {"sim.t_end": 0.05})
+    fj.simulate(cfg)  # compiled or loaded by many tests
+    n = len(run_kernel.overloads)
+    for rule in (fj.Periodic(), FixedThreshold(m=0.05), SendOnDelta(delta=0.05)):
+        assert fj.simulate(replace(cfg, trigger=rule)).ok
+    assert len(run_kernel.overloads) == n  # before the bank: one more signature per rule
+
+
+def test_the_bank_is_not_a_trigger_kind():
+    assert "rule-bank" not in TRIGGERS
+    with pytest.raises(ConfigError) as exc:
+        config_from_dict({"trigger": {"kind": "rule-bank"}})
+    assert exc.value.field == "trigger.kind"

@@ -37,6 +37,9 @@ and the registry gives that class's function. So the dispatch is generated
 from the registry, each combination of kinds compiles (and is cached) once,
 a kind added by user code works everywhere the built-in ones do, and a
 record nobody registered is a compile-time error, never a silent fallback.
+(The built-in single-actuator trigger rules reach the engine in one record
+type, :class:`flexjoint.triggers.bank.RuleBank`, registered unlisted, so
+they count as one kind there: one engine per controller serves all of them.)
 Looking a kind up by name (:meth:`Registry.lookup`) raises a one-line
 :class:`~flexjoint.errors.ConfigError` that names the key and the allowed
 kinds.
@@ -101,10 +104,13 @@ class Registry(Mapping):
         self._impls: dict[type, dict[str, Callable]] = {}
 
     # ---- registration ------------------------------------------------------
-    def register(self, cls: type, **impls: Callable) -> type:
+    def register(self, cls: type, *, listed: bool = True, **impls: Callable) -> type:
         """Register component class ``cls`` (its ``NAME`` is the kind) with its compiled functions.
 
-        Returns ``cls``; sets ``cls.KIND`` to the kind's integer code.
+        Returns ``cls``; sets ``cls.KIND`` to the kind's integer code. ``listed=False``
+        registers only the compiled functions of a record the library builds itself
+        (e.g. :class:`flexjoint.triggers.bank.RuleBank`): it is not a kind, so no
+        configuration can name it and it has no code.
         """
         name = getattr(cls, "NAME", None)
         if not isinstance(name, str) or not name:
@@ -125,8 +131,10 @@ class Registry(Mapping):
         # Python wrappers (flexjoint._numba_cache.compiled_only; the registered functions
         # themselves stay callable from Python)
         full = {k: None if f is None else compiled_only(f) for k, f in {**self.optional, **impls}.items()}
-        self._kinds[name] = cls
         self._impls[cls] = full
+        if not listed:
+            return cls
+        self._kinds[name] = cls
         cls.KIND = list(self._kinds).index(name)
         return cls
 

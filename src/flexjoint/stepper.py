@@ -70,6 +70,7 @@ from .sim.engine import (
     controller_output,
     new_workspace,
 )
+from .triggers.bank import engine_record
 from .triggers.base import CAUSES
 
 __all__ = ["ControllerRuntime", "StepOutput", "FAULT_POLICIES"]
@@ -146,7 +147,7 @@ class ControllerRuntime:
         c = cfg.controller
         self._ctrl = c.record(cfg.plant)
         self._ref = cfg.reference.record()
-        self._trig = cfg.trigger.record()
+        self._trig = engine_record(cfg.trigger)  # as the engine's (triggers/bank.py)
         self._sat = cfg.saturation.record()
         #: Sample period ``T_s = m h``, s (the engine's).
         self.sample_period = cfg.sim.T_s

@@ -13,6 +13,7 @@ from ..metrics import compute_metrics, compute_metrics_multi
 from ..network.channel import channel_results, channel_setup
 from ..reference import N_DERIV
 from ..registry import SIM_BACKENDS
+from ..triggers.bank import engine_record
 from .engine import DIVERGED, run_kernel
 from .result import SimResult
 
@@ -82,7 +83,7 @@ def kernel_args(cfg: Config) -> tuple:
     return (
         cfg.plant.record(),
         cfg.controller.record(cfg.plant),
-        cfg.trigger.record(),
+        engine_record(cfg.trigger),  # built-in rules: one record type (triggers/bank.py)
         cfg.saturation.record(),
         cfg.reference.record(),
         cfg.sim.record(),

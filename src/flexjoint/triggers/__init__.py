@@ -6,6 +6,7 @@ Each module registers its rule in :data:`flexjoint.registry.TRIGGERS`;
 
 from ..registry import TRIGGERS
 from .actuators import PerActuator, VectorTrigger
+from .bank import BANK_RULES, RuleBank, engine_record
 from .base import CAUSES, TriggerBase
 from .fixed import FixedThreshold
 from .mixed import MixedTrigger
@@ -17,5 +18,5 @@ from .switching import SwitchingThreshold
 __all__ = [
     "CAUSES", "TRIGGERS", "TriggerBase", "Periodic", "MixedTrigger",
     "FixedThreshold", "RelativeThreshold", "SwitchingThreshold", "SendOnDelta", "PerActuator",
-    "VectorTrigger",
+    "VectorTrigger", "BANK_RULES", "RuleBank", "engine_record",
 ]

@@ -44,6 +44,7 @@ from ..composite import broadcast_tables, member_tables
 from ..errors import ConfigError
 from ..records import make_record
 from ..registry import TRIGGERS, trig_check
+from .bank import engine_record
 from .base import TriggerBase, actuator_input
 from .periodic import Periodic
 
@@ -103,7 +104,7 @@ class PerActuator(TriggerBase):
         ``ns`` is the size of one actuator's block of the trigger state, the
         largest of the rules' state sizes.
         """
-        return make_record(self, actuators=tuple(r.record() for r in self.actuators),
+        return make_record(self, actuators=tuple(engine_record(r) for r in self.actuators),
                            ns=max(max(int(r.state_size) for r in self.actuators), 1))
 
 
@@ -162,7 +163,7 @@ class VectorTrigger(TriggerBase):
 
     def record(self) -> Any:
         """The compiled record: the rule's record and its state size."""
-        return make_record(self, rule=self.rule.record(), ns=max(int(self.rule.state_size), 1))
+        return make_record(self, rule=engine_record(self.rule), ns=max(int(self.rule.state_size), 1))
 
 
 @njit(cache=True)
