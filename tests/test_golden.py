@@ -9,7 +9,12 @@ recomputed here:
 * MuJoCo and scipy cases: the same where it holds; the digest may differ
   across MuJoCo/scipy versions or machines, so the trajectories are compared
   on the stored decimated rows within ``TOL_RAD`` (1e-9 rad, rad/s) and ``TOL_U``
-  (1e-9 N m), and the metrics within a relative 1e-9.
+  (1e-9 N m), and the metrics within a relative 1e-9;
+* the flatness controller's cases give its LQR gains explicitly
+  (``make_golden.FLATNESS_GAINS``): scipy's Riccati solvers return them to the
+  last bits only on the CPU that computed them, so with the design in the case
+  the metrics differed by about 1e-14 (relative) on another machine. The LQR
+  design is checked against those gains (relative 1e-12) on its own.
 
 Also: the step API driven by a user's loop reproduces the engine in
 ``sim.controller_integration = "sampled"`` mode bit for bit at sample periods
@@ -40,6 +45,31 @@ TOL_U = 1e-9
 
 def test_golden_cases_are_the_script_cases():
     assert sorted(GOLDEN) == sorted(name for name, *_ in make_golden.cases())
+    for name, _, overrides, _ in make_golden.cases():  # the stored cases are the script's
+        assert GOLDEN[name]["overrides"] == [[k, v] for k, v in overrides.items()], name
+
+
+@pytest.mark.parametrize(("name", "design_period"), [("ctrl:flatness:sampled", 0.0),
+                                                     ("misc:flatness:dlqr", 1e-3)])
+def test_the_lqr_design_gives_the_pinned_flatness_gains(name, design_period):
+    """The flatness cases give their gains explicitly (make_golden.FLATNESS_GAINS: LAPACK's last
+    bits depend on the CPU); here the LQR design is checked to give them, and the run it
+    designs to stay within rounding of the pinned case."""
+    from flexjoint.controllers.flatness import lqr_gains
+
+    g = GOLDEN[name]
+    pinned = dict(g["overrides"])["controller.gains"]
+    overrides = {k: v for k, v in g["overrides"] if k != "controller.gains"}
+    cfg = fj.load_preset(g["preset"], overrides)
+    assert cfg.controller.gains == () and cfg.controller.design_period == design_period
+    designed = lqr_gains(cfg.plant, cfg.controller.q_weights, cfg.controller.r_weight,
+                         design_period)
+    np.testing.assert_allclose(designed, pinned, rtol=1e-12, atol=0.0)
+    got = make_golden.record(fj.simulate(cfg), "engine")
+    assert got["status"] == g["status"] and got["shapes"] == g["shapes"]
+    for key, val in g["metrics"].items():
+        a, b = float(got["metrics"][key]), float(val)
+        assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), key
 
 
 @pytest.mark.parametrize("name", sorted(GOLDEN))

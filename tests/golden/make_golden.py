@@ -37,6 +37,18 @@ ARRAYS = ("x", "xc", "yd", "u_hat", "u_c", "u", "cause", "diag")
 #: Rows kept from the trajectories of the backends compared within a tolerance.
 DECIMATE = 100
 
+#: The flatness controller's LQR gains ``K_x`` on paper-tuned-v1's plant (continuous design, and
+#: discrete at 1 ms), given explicitly in its cases. LAPACK (scipy's Riccati solvers, OpenBLAS
+#: kernels chosen per CPU) gives them to the last bits only on the machine that computed them:
+#: the first records, made with the LQR design on one machine, differed on another by about
+#: 1e-14 (relative) in the metrics. With the gains given, a case tests the engine bit for bit on
+#: any machine; tests/test_golden.py checks that the LQR design still gives these gains
+#: (relative 1e-12). Recorded with the pre-refactor code, 178fe20 (as the other cases).
+FLATNESS_GAINS = {
+    "lqr": [6.386203636326478, 4.755607084798055, 5.084629249279373, 0.008415366750839752],
+    "dlqr": [6.325577970687576, 4.738813543338009, 5.073852218177018, 0.008397679111811931],
+}
+
 # A short ETABTC scenario at a 1 ms sample on which the option combinations run.
 _BASE = "paper-tuned-v1"
 T = {"sim.t_end": 2.0}
@@ -54,8 +66,10 @@ def cases() -> list[tuple[str, str, dict, str]]:
     # every controller kind (each with its own defaults), periodic and mixed trigger
     for c in ("etabtc", "feedforward", "pd_gravity", "model_dsc", "flatness", "linear_dsc"):
         for integ in ("joint", "sampled"):
-            out.append((f"ctrl:{c}:{integ}", _BASE, {**T, "controller.kind": c,
-                        "sim.controller_integration": integ}, "engine"))
+            o = {**T, "controller.kind": c, "sim.controller_integration": integ}
+            if c == "flatness":
+                o["controller.gains"] = FLATNESS_GAINS["lqr"]
+            out.append((f"ctrl:{c}:{integ}", _BASE, o, "engine"))
     # every trigger kind and its options, on the base controller
     trig = [
         {"trigger.kind": "periodic"},
@@ -113,7 +127,8 @@ def cases() -> list[tuple[str, str, dict, str]]:
         ("ts:1e-4", {"sim.sample_period": 1e-4, "sim.t_end": 1.0}),
         ("k4-300:joint", {"controller.k4": 300.0, "sim.controller_integration": "joint"}),
         ("pd:link", {"controller.kind": "pd_gravity", "controller.error_on": "link"}),
-        ("flatness:dlqr", {"controller.kind": "flatness", "controller.design_period": 1e-3}),
+        ("flatness:dlqr", {"controller.kind": "flatness", "controller.design_period": 1e-3,
+                           "controller.gains": FLATNESS_GAINS["dlqr"]}),
         ("ff:nominal", {"controller.kind": "feedforward", "controller.nominal.M": 0.3}),
     ]
     for name, o in misc:
