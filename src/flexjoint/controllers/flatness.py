@@ -138,7 +138,11 @@ class Flatness(ControllerBase):
         if self.gains:
             return np.asarray(self.gains, dtype=float)
         try:
-            k = lqr_gains(self.nominal or plant, self.q_weights, self.r_weight, self.design_period)
+            # extreme values make the Riccati solvers overflow on the way to an error or a
+            # non-finite result, both refused below with the field named: no RuntimeWarning
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                k = lqr_gains(self.nominal or plant, self.q_weights, self.r_weight,
+                              self.design_period)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
             k, why = None, str(err).splitlines()[0]
         else:
