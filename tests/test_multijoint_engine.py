@@ -179,16 +179,11 @@ SINGLE_RULES = sorted(n for n in TRIGGERS if getattr(TRIGGERS[n], "ACTUATORS", 1
                       and TRIGGERS[n].__module__.startswith("flexjoint.triggers."))
 
 
-#: Rules checked per actuator only by ``make test-long``: each case compiles two engines (about
-#: 20 s each on an empty cache); the composite runs every member kind through the same code, and
-#: each of these rules is checked on one link by test_triggers and test_golden. ``make test``
-#: keeps mixed (54) and periodic, whose per-actuator runs are combinations other tests compile
-#: too (the tests above; test_derived).
-LONG_RULES = {"fixed", "relative", "send_on_delta", "switching"}
-
-
-@pytest.mark.parametrize("rule", [pytest.param(r, marks=pytest.mark.long) if r in LONG_RULES else r
-                                  for r in SINGLE_RULES])
+# Every rule in ``make test``: the built-in rules share one record type (flexjoint.triggers.bank),
+# so the six cases compile one per-actuator engine and one single-link engine between them (with
+# an empty cache 23.6 s for the six, as for mixed and periodic alone; before the bank each rule
+# compiled two engines and four rules ran only in ``make test-long``).
+@pytest.mark.parametrize("rule", SINGLE_RULES)
 def test_every_rule_per_actuator_reproduces_single_link_runs(rule):
     """Each rule kind per actuator (own state, own decision, own saturation limit in its input)."""
     over = {"trigger.kind": rule, "trigger.compare": "applied"} if rule != "periodic" else \

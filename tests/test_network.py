@@ -297,12 +297,10 @@ def test_in_engine_channel_matches_independent_loop(name, over):
     assert (m["packets_late"] > 0) == ("network.jitter" in over)
 
 
-#: feedforward-v1 (feed-forward law, periodic trigger) is make test-long's: both its kinds go
-#: through the ideal channel with these assertions (over 0.05 s) in the test below
-#: (feedforward-mixed, flatness-periodic), and its combination with the channel is no other
-#: test's (about 8 s to compile)
-@pytest.mark.parametrize("name", ["pd-v1", "paper-tuned-v1",
-                                  pytest.param("feedforward-v1", marks=pytest.mark.long)])
+#: feedforward-v1 (feed-forward law, periodic trigger) compiles nothing of its own: its engine with
+#: the channel is the one feedforward-mixed compiles in the test below (the built-in rules share
+#: one record type, flexjoint.triggers.bank; before, it was make test-long's, about 8 s)
+@pytest.mark.parametrize("name", ["pd-v1", "paper-tuned-v1", "feedforward-v1"])
 def test_ideal_channel_is_the_engine(name):
     cfg = fj.load_preset(name, {"sim.t_end": 0.5, "sim.controller_integration": "sampled"})
     a = fj.simulate(cfg)
