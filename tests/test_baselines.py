@@ -188,6 +188,30 @@ def test_flatness_rejects_bad_gains():
     assert exc.value.field == "controller.gains"
 
 
+@pytest.mark.parametrize("design_period", [0.0, 1e-3])
+def test_the_lqr_design_is_stabilising_or_refused(design_period):
+    """The designed gains stabilise the linearised plant (continuous: Re < 0; discrete: |z| < 1),
+    and weights for which the Riccati solver returns non-stabilising gains without an error
+    (q_weights[0] = 1e300 gave (0, 0, -500, 0), run 'ok' with rms 1.57 rad) are refused."""
+    from scipy.linalg import expm
+
+    A, B = PAPER.linearize(0.0)
+    k = lqr_gains(PAPER, (400.0, 1.0, 0.0, 0.0), 1.0, design_period)
+    if design_period == 0.0:
+        assert np.max(np.linalg.eigvals(A - B @ k[None, :]).real) < 0.0
+    else:
+        E = expm(np.block([[A, B], [np.zeros((1, 5))]]) * design_period)
+        assert np.max(np.abs(np.linalg.eigvals(E[:4, :4] - E[:4, 4:] @ k[None, :]))) < 1.0
+    cfg = fj.load_preset("paper-tuned-v1", {"controller.kind": "flatness",
+                                            "controller.q_weights": [1e300, 1.0, 1.0, 1.0],
+                                            "controller.design_period": design_period})
+    # (the discrete solver fails outright on these weights: "failed to find a finite solution")
+    why = "do not stabilise" if design_period == 0.0 else "LQR design"
+    with pytest.raises(ConfigError, match=why) as exc:
+        fj.simulate(cfg)  # the gains are designed when the record is built, before the run
+    assert exc.value.field == "controller.gains"
+
+
 # ---------------------------------------------------------------------------
 # linear DSC
 # ---------------------------------------------------------------------------

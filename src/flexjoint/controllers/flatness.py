@@ -30,6 +30,7 @@ usable up to ``T_s`` of a few ms; use ``design_period = T_s`` beyond.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -60,6 +61,15 @@ def lqr_gains(
         ``R`` (> 0).
     design_period : float
         0: continuous-time LQR; > 0: discrete LQR of the ZOH model at this period, s.
+
+    Raises
+    ------
+    ValueError
+        When the gains found do not stabilise the model they were designed for
+        (a closed-loop eigenvalue with a real part >= 0, or of modulus >= 1 for the
+        discrete design): the Riccati solvers can return such gains without an
+        error for extreme weights (e.g. ``q_weights[0] = 1e300`` gave ``(0, 0,
+        -500, 0)``).
     """
     # heavy import (scipy.linalg, 0.3-0.4 s: the whole of `import flexjoint` otherwise needs no
     # scipy; only the design of an LQR gain does), see flexjoint.cliargs
@@ -70,7 +80,9 @@ def lqr_gains(
     R = np.array([[float(r_weight)]])
     if design_period <= 0.0:
         P = solve_continuous_are(A, Bu, Q, R)
-        return (np.linalg.solve(R, Bu.T @ P)).ravel()
+        k = np.linalg.solve(R, Bu.T @ P).ravel()
+        _check_stabilising(np.linalg.eigvals(A - Bu @ k[None, :]).real, 0.0, "real part")
+        return k
     # exact ZOH discretisation via the augmented matrix exponential
     n = A.shape[0]
     Maug = np.zeros((n + 1, n + 1))
@@ -81,7 +93,17 @@ def lqr_gains(
     Qd = Q * design_period
     Rd = R * design_period
     P = solve_discrete_are(Ad, Bd, Qd, Rd)
-    return np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad).ravel()
+    k = np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad).ravel()
+    _check_stabilising(np.abs(np.linalg.eigvals(Ad - Bd @ k[None, :])), 1.0, "modulus")
+    return k
+
+
+def _check_stabilising(values: np.ndarray, limit: float, what: str) -> None:
+    """Raise ValueError unless every closed-loop eigenvalue's ``what`` is finite and below ``limit``."""
+    worst = float(np.max(values)) if np.all(np.isfinite(values)) else math.inf
+    if not worst < limit:
+        raise ValueError(f"the gains found do not stabilise the linearised plant (largest "
+                         f"closed-loop eigenvalue {what} {worst:.3g}, needs < {limit:g})")
 
 
 @dataclass(frozen=True)
@@ -102,7 +124,6 @@ class Flatness(ControllerBase):
         Model for the feedforward and the design; ``None`` uses the true plant.
     """
 
-    KIND: ClassVar[int] = 4
     NAME: ClassVar[str] = "flatness"
     DIAG_NAMES: ClassVar[tuple[str, ...]] = ("u_ff", "q_ref", "q_dot_ref", "q_m_ref", "q_m_dot_ref")
 
