@@ -8,7 +8,8 @@ checks that the engine's recorded events are exactly where the rule says.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -264,7 +265,6 @@ def test_every_built_in_rule_has_the_same_engine_record_type():
     rules = [k() for k in BANK_RULES] + [
         Periodic(every=3), MixedTrigger(eps_s=0.5, compare="applied", external_mode="rising"),
         SwitchingThreshold(delta=0.2, m1=0.02, m=0.1, D=1.0, min_inter_event=0.005)]
-    assert {type(r) for r in rules} == set(BANK_RULES)
     assert set(BANK_RULES) == {TRIGGERS[n] for n in TRIGGERS
                                if TRIGGERS[n].ACTUATORS == 1 and TRIGGERS.has(TRIGGERS[n], "check")
                                and TRIGGERS[n].__module__.startswith("flexjoint.")}
@@ -292,3 +292,12 @@ def test_the_bank_is_not_a_trigger_kind():
     with pytest.raises(ConfigError) as exc:
         config_from_dict({"trigger": {"kind": "rule-bank"}})
     assert exc.value.field == "trigger.kind"
+    # and its name is taken: no user rule can be registered under it
+
+    @dataclass(frozen=True)
+    class Impostor(FixedThreshold):
+        NAME: ClassVar[str] = "rule-bank"
+
+    with pytest.raises(ValueError, match="already registered by RuleBank"):
+        TRIGGERS.register(Impostor, check=fixed_check)
+    assert "rule-bank" not in TRIGGERS

@@ -102,6 +102,7 @@ class Registry(Mapping):
         self.one_of = one_of
         self._kinds: dict[str, type] = {}
         self._impls: dict[type, dict[str, Callable]] = {}
+        self._unlisted: dict[str, type] = {}  # names of the records registered with listed=False
 
     # ---- registration ------------------------------------------------------
     def register(self, cls: type, *, listed: bool = True, **impls: Callable) -> type:
@@ -115,9 +116,10 @@ class Registry(Mapping):
         name = getattr(cls, "NAME", None)
         if not isinstance(name, str) or not name:
             raise ValueError(f"{cls.__name__} needs a NAME (the {self.section}.kind value)")
-        if name in self._kinds and self._kinds[name] is not cls:
+        taken = self._kinds.get(name) or self._unlisted.get(name)
+        if taken is not None and taken is not cls:
             raise ValueError(f"{self.section} kind {name!r} is already registered "
-                             f"by {self._kinds[name].__qualname__}")
+                             f"by {taken.__qualname__}")
         missing = [f for f in self.functions if f not in impls]
         missing += [" or ".join(g) for g in self.one_of if not any(f in impls for f in g)]
         alternatives = {f for g in self.one_of for f in g}
@@ -133,6 +135,7 @@ class Registry(Mapping):
         full = {k: None if f is None else compiled_only(f) for k, f in {**self.optional, **impls}.items()}
         self._impls[cls] = full
         if not listed:
+            self._unlisted[name] = cls
             return cls
         self._kinds[name] = cls
         cls.KIND = list(self._kinds).index(name)

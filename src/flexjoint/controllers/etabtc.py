@@ -142,7 +142,6 @@ class ETABTC(ControllerBase):
         Gain of ``du`` in ``xi'``, 1/(kg m^2): a nominal ``1/J`` (> 0 for ``"auxiliary"``).
     """
 
-    KIND: ClassVar[int] = 2
     NAME: ClassVar[str] = "etabtc"
     STATE_NAMES: ClassVar[tuple[str, ...]] = (
         "chi2",

@@ -34,7 +34,6 @@ class Feedforward(ControllerBase):
         Model used for the inverse dynamics; ``None`` uses the true plant.
     """
 
-    KIND: ClassVar[int] = 0
     NAME: ClassVar[str] = "feedforward"
     DIAG_NAMES: ClassVar[tuple[str, ...]] = ("q_m_ref",)
 

@@ -73,7 +73,6 @@ class LinearDSC(ControllerBase):
         Its ``delta`` in [0, 1), ``m1_bar`` (N m, > 0) and ``eps`` (> 0).
     """
 
-    KIND: ClassVar[int] = 5
     NAME: ClassVar[str] = "linear_dsc"
     STATE_NAMES: ClassVar[tuple[str, ...]] = ETABTC.STATE_NAMES
     DIAG_NAMES: ClassVar[tuple[str, ...]] = ETABTC.DIAG_NAMES

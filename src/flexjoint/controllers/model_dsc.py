@@ -88,7 +88,6 @@ class ModelDSC(ControllerBase):
         Its ``delta`` in [0, 1), ``m1_bar`` (N m, > 0) and ``eps`` (> 0).
     """
 
-    KIND: ClassVar[int] = 3
     NAME: ClassVar[str] = "model_dsc"
     STATE_NAMES: ClassVar[tuple[str, ...]] = ("chi2", "chi3", "chi4")
     DIAG_NAMES: ClassVar[tuple[str, ...]] = (

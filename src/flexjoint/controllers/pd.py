@@ -44,7 +44,6 @@ class PDGravity(ControllerBase):
         Model for the gravity term; ``None`` uses the true plant.
     """
 
-    KIND: ClassVar[int] = 1
     NAME: ClassVar[str] = "pd_gravity"
     DIAG_NAMES: ClassVar[tuple[str, ...]] = ("gravity_torque",)
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {"error_on": ERROR_ON}

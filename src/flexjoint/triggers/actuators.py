@@ -99,7 +99,11 @@ class PerActuator(TriggerBase):
             r.check_choices()
 
     def record(self) -> Any:
-        """The compiled record: the rules' records (a tuple; of several types when kinds differ).
+        """The compiled record: the rules' engine records (a tuple, one per actuator).
+
+        Each is :func:`~flexjoint.triggers.bank.engine_record` of the actuator's rule: the
+        built-in rules all give the bank's one record type, so the tuple has one type
+        whatever their kinds; a user-registered rule brings its own type.
 
         ``ns`` is the size of one actuator's block of the trigger state, the
         largest of the rules' state sizes.
@@ -113,7 +117,7 @@ def per_actuator_check(p, ts, first, k, t, T_s, xm, yd, u_hat, hold, sat, cause)
     """Actuator ``i``'s rule on its own input and state block ``ts[i ns:(i + 1) ns]``."""
     ns = p.ns
     i = 0
-    for r in literal_unroll(p.actuators):  # the actuators' kinds may differ (a heterogeneous tuple)
+    for r in literal_unroll(p.actuators):  # a user rule's record type may differ from the bank's
         s = actuator_input(first, k, t, T_s, xm, yd, u_hat, hold, sat, i)
         cause[i] = trig_check(r, ts[i * ns:(i + 1) * ns], s)
         i += 1
@@ -162,7 +166,11 @@ class VectorTrigger(TriggerBase):
         self.rule.check_choices()
 
     def record(self) -> Any:
-        """The compiled record: the rule's record and its state size."""
+        """The compiled record: the rule's engine record and its state size.
+
+        The rule's record is :func:`~flexjoint.triggers.bank.engine_record` of it (the bank's
+        for a built-in rule).
+        """
         return make_record(self, rule=engine_record(self.rule), ns=max(int(self.rule.state_size), 1))
 
 

@@ -59,7 +59,6 @@ class FixedThreshold(TriggerBase):
         Minimum time between events, s (>= 0). Default 0.
     """
 
-    KIND: ClassVar[int] = 2
     NAME: ClassVar[str] = "fixed"
     #: the field a Pareto sweep varies
     THRESHOLD: ClassVar[str] = "m"

@@ -80,7 +80,6 @@ class MixedTrigger(TriggerBase):
         Minimum time between events, s (>= 0). Paper: 0.
     """
 
-    KIND: ClassVar[int] = 1
     NAME: ClassVar[str] = "mixed"
     THRESHOLD: ClassVar[str] = "a"  # swept by flexjoint compare: a scales u0, both thresholds
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {

@@ -28,7 +28,6 @@ class Periodic(TriggerBase):
         Update period in controller samples (>= 1). Default 1.
     """
 
-    KIND: ClassVar[int] = 0
     NAME: ClassVar[str] = "periodic"
 
     every: int = 1

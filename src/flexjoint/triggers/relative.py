@@ -64,7 +64,6 @@ class RelativeThreshold(TriggerBase):
         Minimum time between events, s (>= 0). Default 0.
     """
 
-    KIND: ClassVar[int] = 3
     NAME: ClassVar[str] = "relative"
     THRESHOLD: ClassVar[str] = "m1"
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {"compare": COMPARES}

@@ -45,7 +45,6 @@ class SendOnDelta(TriggerBase):
         Minimum time between transmissions, s (>= 0). Default 0.
     """
 
-    KIND: ClassVar[int] = 5
     NAME: ClassVar[str] = "send_on_delta"
     THRESHOLD: ClassVar[str] = "delta"
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {"compare": COMPARES}

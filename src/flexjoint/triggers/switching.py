@@ -49,7 +49,6 @@ class SwitchingThreshold(TriggerBase):
         Minimum time between events, s (>= 0). Default 0.
     """
 
-    KIND: ClassVar[int] = 4
     NAME: ClassVar[str] = "switching"
     THRESHOLD: ClassVar[str] = "m1"
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {"compare": COMPARES}
