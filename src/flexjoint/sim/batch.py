@@ -20,14 +20,15 @@ per run of the batch (5.6 MB each for this scenario) or compute the metrics
 a second time in compiled code, and on two cores a process pool already
 runs two runs at once.
 
-A prototype was measured (2026-12-17, not kept; docs/performance.md, "Batched
-runs in one compiled call"): ``run_kernel`` called in a ``prange`` over numba
-typed lists of the runs' records and recordings gives the same trajectories
-bit for bit and ran 16 runs of ``paper-tuned-v1`` in 0.33 to 0.68 s against
-0.70 to 0.99 s for ``simulate`` one after the other in the same process, but
-filling the typed lists costs about 4.6 s in every new process (numba compiles
-the lists' methods for each record type, and does not cache them), which is
-more than the pool's start and the Python around 1000 runs together.
+A prototype was measured (2026-12-17; ``benchmarks/bench_batched_call.py``,
+docs/performance.md): ``run_kernel`` called in a ``prange`` over numba typed
+lists of the runs' records and recordings gives the same trajectories bit for
+bit and ran 16 runs of ``paper-tuned-v1`` 1.6 to 2.7 times faster than
+``simulate`` one after the other in one process, on 2 threads, as a process
+pool does; but filling the typed lists costs about 2.8 s in every new process
+(numba compiles the lists' methods for each record type and does not cache
+them), more than the pool's start, and the Python around each run would run
+on one core. So the jobs use the pool.
 """
 
 from __future__ import annotations
