@@ -276,6 +276,43 @@ def test_every_built_in_rule_has_the_same_engine_record_type():
         assert bank.rules[bank.active] == r.record()
 
 
+def _rule_tables():
+    """A trigger table of a random built-in rule: numbers as TOML gives them (ints or floats)."""
+    import dataclasses
+
+    from flexjoint.triggers import BANK_RULES
+
+    def table(cls):
+        fields = {}
+        for f in dataclasses.fields(cls):
+            if isinstance(f.default, str):
+                fields[f.name] = st.sampled_from(cls.CHOICES[f.name])
+            elif isinstance(f.default, int):
+                fields[f.name] = st.integers(1, 50)
+            else:  # a float field: TOML may write it as an integer
+                fields[f.name] = st.one_of(st.floats(1e-6, 1e3), st.integers(0, 1000))
+        return st.fixed_dictionaries({}, optional=fields).map(lambda d, k=cls.NAME: {"kind": k, **d})
+
+    return st.one_of([table(cls) for cls in BANK_RULES])
+
+
+@settings(max_examples=300, deadline=None)
+@given(tbl=_rule_tables())
+def test_any_valid_built_in_rule_table_gives_the_one_engine_record_type(tbl):
+    """Whatever the parameters (a float written as an integer included), a valid built-in rule
+    reaches the engine in the bank's one record type: no parameter value compiles another engine."""
+    import numba
+
+    from flexjoint.triggers import engine_record
+
+    try:
+        cfg = config_from_dict({"trigger": tbl})
+    except ConfigError as err:
+        assert err.field.startswith("trigger.")
+        return
+    assert numba.typeof(engine_record(cfg.trigger)) == numba.typeof(engine_record(fj.Periodic()))
+
+
 def test_switching_rules_does_not_compile_another_engine():
     from flexjoint.sim.engine import run_kernel
 
