@@ -2,7 +2,7 @@
 
 numba compiles the engine once per combination of record *types*. With each
 rule its own record type, a comparison of the six built-in rules with one
-controller compiles six engines (about 12 s each on a 2-core machine), and a
+controller would compile six engines (6 to 13 s of CPU each, by machine), and a
 second controller six more. The engine is therefore given the rule through
 a :class:`RuleBank`: one record with a default instance of **every**
 built-in single-actuator rule (``BANK_RULES``), the scenario's own rule in
