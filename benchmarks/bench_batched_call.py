@@ -31,7 +31,7 @@ from numba import get_num_threads, njit, prange, typed
 
 import flexjoint as fj
 from flexjoint.sim.engine import run_kernel
-from flexjoint.sim.simulate import Recording, initial_state, kernel_args, kernel_sizes, noise_matrix
+from flexjoint.sim.simulate import Recording, engine_args
 
 
 @njit(parallel=True, cache=True)
@@ -53,12 +53,8 @@ def batch_lists(cfgs: list[fj.Config]) -> list[typed.List]:
     """The ten typed lists ``run_batch`` takes, one entry per run."""
     lists = [typed.List() for _ in range(10)]
     for c in cfgs:
-        for j, a in enumerate(kernel_args(c)):
+        for j, a in enumerate(engine_args(c, Recording.allocate(c))):
             lists[j].append(a)
-        lists[6].append(initial_state(c))
-        lists[7].append(noise_matrix(c))
-        lists[8].append(Recording.allocate(c))
-        lists[9].append(kernel_sizes(c))
     return lists
 
 

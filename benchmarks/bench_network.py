@@ -35,14 +35,12 @@ import time
 import flexjoint as fj
 from flexjoint.network.hil import run_hil
 from flexjoint.sim.engine import run_kernel
-from flexjoint.sim.simulate import Recording, initial_state, kernel_args, noise_matrix
+from flexjoint.sim.simulate import Recording, engine_args
 
 
 def direct_kernel(cfg) -> float:
     """The engine kernel called as ``simulate`` calls it (no [network] switch); seconds."""
-    rec = Recording.allocate(cfg)
-    sizes = (cfg.controller.N_MEM, len(cfg.controller.DIAG_NAMES), cfg.trigger.N_STATE)
-    args = (*kernel_args(cfg), initial_state(cfg), noise_matrix(cfg), rec, sizes, None, None)
+    args = (*engine_args(cfg, Recording.allocate(cfg)), None, None)
     t0 = time.perf_counter()
     run_kernel(*args)
     return time.perf_counter() - t0

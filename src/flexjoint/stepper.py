@@ -70,7 +70,7 @@ from .sim.engine import (
     controller_output,
     new_workspace,
 )
-from .triggers.bank import engine_record
+from .sim.simulate import controller_records
 from .triggers.base import CAUSES
 
 __all__ = ["ControllerRuntime", "StepOutput", "FAULT_POLICIES"]
@@ -145,10 +145,7 @@ class ControllerRuntime:
         self._bound = float(cfg.sim.divergence_bound)
         self.cfg = cfg
         c = cfg.controller
-        self._ctrl = c.record(cfg.plant)
-        self._ref = cfg.reference.record()
-        self._trig = engine_record(cfg.trigger)  # as the engine's (triggers/bank.py)
-        self._sat = cfg.saturation.record()
+        self._ctrl, self._trig, self._sat, self._ref = controller_records(cfg)  # the engine's records
         #: Sample period ``T_s = m h``, s (the engine's).
         self.sample_period = cfg.sim.T_s
         self._m = cfg.sim.steps_per_sample

@@ -18,7 +18,8 @@ from .engine import DIVERGED, run_kernel
 from .result import SimResult
 
 __all__ = ["simulate", "run_analytic", "initial_state", "noise_matrix", "Recording", "build_result",
-           "kernel_args", "kernel_sizes", "reference_rows", "signal_names", "set_update_counts"]
+           "controller_records", "kernel_args", "engine_args", "kernel_sizes", "reference_rows",
+           "signal_names", "set_update_counts"]
 
 
 class Recording(NamedTuple):
@@ -78,16 +79,30 @@ def noise_matrix(cfg: Config) -> np.ndarray:
     return rng.standard_normal((cfg.sim.n_samples + 1, nx)) * cfg.noise.stds(nx)
 
 
-def kernel_args(cfg: Config) -> tuple:
-    """The records of ``cfg`` in :func:`~flexjoint.sim.engine.run_kernel`'s order (before ``x0``)."""
+def controller_records(cfg: Config) -> tuple:
+    """``(controller, trigger, saturation, reference)`` records of ``cfg``, as compiled code takes them.
+
+    The engine (:func:`kernel_args`) and the step API (:class:`flexjoint.stepper.ControllerRuntime`)
+    both build them here. The trigger's is its engine record: the built-in rules share one
+    record type (:mod:`flexjoint.triggers.bank`).
+    """
     return (
-        cfg.plant.record(),
         cfg.controller.record(cfg.plant),
-        engine_record(cfg.trigger),  # built-in rules: one record type (triggers/bank.py)
+        engine_record(cfg.trigger),
         cfg.saturation.record(),
         cfg.reference.record(),
-        cfg.sim.record(),
     )
+
+
+def kernel_args(cfg: Config) -> tuple:
+    """The records of ``cfg`` in :func:`~flexjoint.sim.engine.run_kernel`'s order (before ``x0``)."""
+    return (cfg.plant.record(), *controller_records(cfg), cfg.sim.record())
+
+
+def engine_args(cfg: Config, rec: Recording) -> tuple:
+    """:func:`~flexjoint.sim.engine.run_kernel`'s arguments for ``cfg`` recording into ``rec``,
+    but the channel's two (``net``, ``chan``: ``None, None`` for an ideal wire)."""
+    return (*kernel_args(cfg), initial_state(cfg), noise_matrix(cfg), rec, kernel_sizes(cfg))
 
 
 def simulate(cfg: Config, *, run_name: str | None = None) -> SimResult:
@@ -123,13 +138,12 @@ def run_analytic(cfg: Config, rec: Recording, *, run_name: str | None = None) ->
     reuses one buffer for many runs (:mod:`flexjoint.sim.batch`) keeps the
     scalars only.
     """
-    sizes = kernel_sizes(cfg)
     sim = cfg.sim
     net, chan = None, None  # an ideal wire: the engine's specialisation without the channel
     if cfg.network.active:  # one actuator (Config checks)
         net, chan = channel_setup(cfg.network, sim.seed, sim.n_samples, sim.T_s, cfg.saturation.limit(0),
                                   cfg.plant.n_state)
-    args = (*kernel_args(cfg), initial_state(cfg), noise_matrix(cfg), rec, sizes, net, chan)
+    args = (*engine_args(cfg, rec), net, chan)
     t0 = time.perf_counter()
     status, nrec, t_stop, sig, transmissions = run_kernel(*args)
     wall = time.perf_counter() - t0
