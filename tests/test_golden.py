@@ -64,7 +64,10 @@ def test_the_lqr_design_gives_the_pinned_flatness_gains(name, design_period):
     assert cfg.controller.gains == () and cfg.controller.design_period == design_period
     designed = lqr_gains(cfg.plant, cfg.controller.q_weights, cfg.controller.r_weight,
                          design_period)
-    np.testing.assert_allclose(designed, pinned, rtol=1e-12, atol=0.0)
+    # the Riccati solvers amplify LAPACK's CPU-dependent last bits: 2.3e-12 relative seen on an
+    # AMD EPYC against the Intel machine that recorded the gains (dlqr, gain 0); a change of the
+    # design itself moves them by far more than 1e-9
+    np.testing.assert_allclose(designed, pinned, rtol=1e-9, atol=0.0)
     got = make_golden.record(fj.simulate(cfg), "engine")
     assert got["status"] == g["status"] and got["shapes"] == g["shapes"]
     for key, val in g["metrics"].items():
