@@ -24,8 +24,17 @@ Modes (``--mode``):
     (a 1-sample run, a fresh 20 s recording).
 ``pool``
     Warm throughput of the executors: an N-run job on every core, the first
-    ``--n-compare`` runs in-process and on 2 worker processes (speed-up), and
-    on a ``dask.distributed`` LocalCluster (overhead per run).
+    ``--n-compare`` runs in-process, on 2 worker processes (speed-up) and on
+    2 threads of this process, and on a ``dask.distributed`` LocalCluster of
+    2 processes x 1 thread and of 1 process x 2 threads (overhead per run).
+``executors``
+    The command ``flexjoint montecarlo --preset P --n N --seed 1
+    --no-progress --no-figures`` as a fresh process, with ``--workers 1``,
+    ``--workers W`` and ``--threads W`` (W = ``--workers``), each ``--repeat``
+    times in turn: wall and CPU time, with a warm numba cache (loaded, not
+    compiled) and, with ``--cold``, also with an empty cache per command
+    (``XDG_CACHE_HOME`` a new folder: the command compiles the engine);
+    then whether the three results tables are identical.
 
 Usage::
 
@@ -34,6 +43,7 @@ Usage::
     python benchmarks/bench_montecarlo.py --mode kernel --n-compare 8 --repeat 2
     python benchmarks/bench_montecarlo.py --mode paths --n-compare 40
     python benchmarks/bench_montecarlo.py --mode pool --n 40 --n-compare 10 --set sim.t_end=2.0
+    python benchmarks/bench_montecarlo.py --mode executors --n 40 --repeat 3 --cold
 """
 
 from __future__ import annotations
@@ -72,13 +82,13 @@ def load() -> str:
     return "/".join(f"{v:.2f}" for v in os.getloadavg())
 
 
-def cli_run(src: Path, argv: list[str]) -> tuple[float, float]:
+def cli_run(src: Path, argv: list[str], env_extra: dict[str, str] | None = None) -> tuple[float, float]:
     """Run ``python -m flexjoint ARGV`` with ``src`` first on the path; return (wall, CPU of the tree), s.
 
     The CPU time is the user + sys time of the command and every process it
     waited for (its pool workers), from ``getrusage(RUSAGE_CHILDREN)``.
     """
-    env = {**os.environ, "PYTHONPATH": str(src)}
+    env = {**os.environ, "PYTHONPATH": str(src), **(env_extra or {})}
     env.pop("NUMBA_CACHE_DIR", None)  # each tree its own cache, keyed by its sources
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
@@ -232,7 +242,7 @@ def mode_paths(a: argparse.Namespace) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mode", choices=("vs", "kernel", "paths", "pool"), default="vs")
+    ap.add_argument("--mode", choices=("vs", "kernel", "paths", "pool", "executors"), default="vs")
     ap.add_argument("--preset", default="paper-tuned-v1")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--n", type=int, default=1000, help="runs of the Monte Carlo (vs, pool)")
@@ -246,11 +256,13 @@ def main() -> None:
                     "numba cache: an archive in a new folder compiles again)")
     ap.add_argument("--repeat", type=int, default=1, help="alternating rounds (vs); the best is kept")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--cold", action="store_true", help="executors: also from an empty numba cache")
     a = ap.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
           f"({default_workers()} usable); python {platform.python_version()}; load average {load()} "
           "(1/5/15 min; other processes make every figure below slower)")
-    {"vs": mode_vs, "kernel": mode_kernel, "paths": mode_paths, "pool": mode_pool}[a.mode](a)
+    {"vs": mode_vs, "kernel": mode_kernel, "paths": mode_paths, "pool": mode_pool,
+     "executors": mode_executors}[a.mode](a)
     print(f"\nload average at the end: {load()}")
 
 
@@ -286,9 +298,14 @@ def mode_pool(a: argparse.Namespace) -> None:
         with LocalExecutor(2) as ex2:
             timed(warm, ex2, folder, "warm-2", batch_size=1)
             t2, _ = timed(small, ex2, folder, "w2")
+        with LocalExecutor(2, threads=True) as ext:
+            tt, _ = timed(small, ext, folder, "t2")
         m = a.n_compare
         print(f"\n{m} runs: 1 worker (in-process) {t1:.2f} s ({m / t1:.2f} runs/s), "
-              f"2 workers {t2:.2f} s ({m / t2:.2f} runs/s): speed-up {t1 / t2:.2f}x")
+              f"2 workers {t2:.2f} s ({m / t2:.2f} runs/s): speed-up {t1 / t2:.2f}x; "
+              f"2 threads {tt:.2f} s ({m / tt:.2f} runs/s): speed-up {t1 / tt:.2f}x")
+        print(f"rows identical (in-process, 2 workers, 2 threads): "
+              f"{same_rows(folder / 'w1', folder / 'w2')[0] and same_rows(folder / 'w1', folder / 't2')[0]}")
 
         if not a.no_dask:
             from distributed import LocalCluster
@@ -301,6 +318,51 @@ def mode_pool(a: argparse.Namespace) -> None:
             print(f"{m} runs on a Dask LocalCluster (2 processes x 1 thread): {td:.2f} s "
                   f"({m / td:.2f} runs/s); overhead over the local pool "
                   f"{1e3 * (td - t2) / m:+.1f} ms per run")
+            with LocalCluster(n_workers=1, threads_per_worker=2, processes=True,
+                              dashboard_address=None) as cluster:
+                with DaskExecutor(cluster.scheduler_address) as dx:
+                    timed(warm, dx, folder, "warm-d1", batch_size=1)
+                    td1, _ = timed(small, dx, folder, "dask1x2")
+            print(f"{m} runs on a Dask LocalCluster (1 process x 2 threads): {td1:.2f} s "
+                  f"({m / td1:.2f} runs/s): speed-up over in-process {t1 / td1:.2f}x")
+
+
+def mode_executors(a: argparse.Namespace) -> None:
+    """The Monte Carlo command on 1 process, W processes and W threads, warm and from an empty cache."""
+    w = a.workers
+    ways = [("--workers 1", ["--workers", "1"]), (f"--workers {w}", ["--workers", str(w)]),
+            (f"--threads {w}", ["--threads", str(w)])]
+    base = ["montecarlo", "--preset", a.preset, "--n", str(a.n), "--seed", str(a.seed),
+            "--no-progress", "--no-figures", *sum((["--set", s] for s in a.sets), [])]
+    src = ROOT / "src"
+    print(f"flexjoint {' '.join(base)} [way] --out DIR; this tree; {a.repeat} rounds in turn")
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        cli_run(src, [*base[:4], "2", *base[5:], "--workers", "1", "--out", str(folder / "warm")])
+        caches = [("warm", None)] + ([("empty", "cold")] if a.cold else [])
+        times: dict[tuple[str, str], list[tuple[float, float]]] = {}
+        for r in range(a.repeat):
+            for cache, tag in caches:
+                for name, argv in ways:
+                    out = folder / f"{cache}-{name.replace(' ', '')}-{r}"
+                    env = None
+                    if tag:
+                        env = {"XDG_CACHE_HOME": str(folder / f"cache-{name.replace(' ', '')}-{r}")}
+                    wall, cpu = cli_run(src, [*base, *argv, "--out", str(out)], env)
+                    times.setdefault((cache, name), []).append((wall, cpu))
+                    print(f"  round {r + 1}, {cache} cache, {name}: {wall:.2f} s wall, {cpu:.2f} s CPU "
+                          f"(load {load()})")
+        print("\nbest of the rounds (wall; CPU of the process tree):")
+        for cache, _ in caches:
+            one = min(t[0] for t in times[(cache, "--workers 1")])
+            for name, _ in ways:
+                best = min(times[(cache, name)])
+                print(f"  {cache:5s} cache  {name:12s} {best[0]:7.2f} s  {best[1]:7.2f} s CPU  "
+                      f"speed-up over --workers 1: {one / best[0]:.2f}x")
+        ref = folder / f"warm-{ways[0][0].replace(' ', '')}-0"
+        for name, _ in ways[1:]:
+            ok, text = same_rows(ref, folder / f"warm-{name.replace(' ', '')}-0")
+            print(f"rows of {name} = rows of --workers 1: {ok} ({text})")
 
 
 if __name__ == "__main__":

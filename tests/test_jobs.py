@@ -191,12 +191,13 @@ def dask_cluster():
     cluster.close()
 
 
-def test_same_rows_with_1_and_2_workers_and_dask(tmp_path, dask_cluster):
+def test_same_rows_with_1_and_2_workers_threads_and_dask(tmp_path, dask_cluster):
     from flexjoint.jobs import DaskExecutor
 
     job = mixed_job()
     ref = None
     runs = [("w1", LocalExecutor(1), 4), ("w2", LocalExecutor(2), 1),
+            ("t2", LocalExecutor(2, threads=True), 1),
             ("dask", DaskExecutor(dask_cluster.scheduler_address, timeout=5), 2)]
     for name, ex, bs in runs:
         with ex:
@@ -208,6 +209,36 @@ def test_same_rows_with_1_and_2_workers_and_dask(tmp_path, dask_cluster):
             ref = df
         else:  # bit for bit, NaN in the same places
             pd.testing.assert_frame_equal(df, ref, check_exact=True)
+
+
+def test_the_engine_lets_other_threads_run_while_it_runs():
+    """run_kernel releases the GIL: this thread keeps running Python while a run goes on in another.
+
+    With the GIL held for the whole compiled call (the engine before ``nogil``) the loop below
+    stops for the length of the run; here its longest pause stays a small part of it.
+    """
+    import threading
+
+    cfg = fj.load_preset("paper-tuned-v1", {"sim.t_end": 60.0})
+    fj.simulate(fj.load_preset("paper-tuned-v1", {"sim.t_end": 0.01}))  # compiled (or loaded) first
+    span = {}
+
+    def run() -> None:
+        t0 = time.perf_counter()
+        fj.simulate(cfg)
+        span["run"] = (t0, time.perf_counter())
+
+    th = threading.Thread(target=run)
+    stamps = []
+    th.start()
+    while th.is_alive():
+        stamps.append(time.perf_counter())
+    th.join()
+    t0, t1 = span["run"]
+    inside = np.array([t for t in stamps if t0 <= t <= t1])
+    assert t1 - t0 > 0.05 and inside.size > 10
+    gaps = np.diff(np.concatenate([[t0], inside, [t1]]))
+    assert gaps.max() < 0.25 * (t1 - t0), (gaps.max(), t1 - t0)
 
 
 def test_cli_runs_on_a_dask_scheduler(tmp_path, dask_cluster, capsys):
@@ -284,6 +315,55 @@ def test_killed_cli_job_resumes(tmp_path):
     assert row == again.specs[37].overrides
 
 
+def test_interrupted_threads_stop_after_their_run_and_the_job_resumes(tmp_path):
+    """Ctrl-C with the default executor (threads): the command ends within about one run, not
+    after the batches of 12 runs in progress (four batches on two threads: when the first part
+    appears, both threads are in a batch); whole batches are kept; --resume runs the rest once."""
+    out = tmp_path / "t"
+    args = ["sweep", "--preset", "pd-v1", "--set", "sim.t_end=100.0", "--param",
+            "controller.kp=1:30:48", "--seed", "0", "--out", str(out), "--threads", "2",
+            "--batch-size", "12", "--no-progress", "--no-figures"]
+    proc = subprocess.Popen([sys.executable, "-m", "flexjoint", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not _parts(out) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert proc.poll() is None, proc.stderr.read()
+        t0 = time.monotonic()
+        os.kill(proc.pid, signal.SIGINT)
+        rc = proc.wait(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+    assert rc == 130
+    before = len(pd.read_parquet(out / "results.parquet"))
+    assert before % 12 == 0 and 12 <= before < 48, before  # whole batches only
+    one_run = pd.read_parquet(out / "results.parquet")["wall_s"].median()
+    assert took < 2.0 * one_run + 0.4 < 6.0 * one_run, (took, one_run)  # not the 12 runs of a batch
+    assert main([*args, "--resume"]) == 0
+    assert frame(out)["run_id"].tolist() == list(range(48))
+
+
+def test_run_batch_on_a_stopped_thread_runs_nothing():
+    import threading
+
+    from flexjoint.jobs.executor import _THREAD_STATE, BatchStopped, run_batch
+
+    job = mixed_job()
+    stop = threading.Event()
+    stop.set()
+    _THREAD_STATE.stop = stop
+    try:
+        with pytest.raises(BatchStopped):
+            run_batch(job.base, job.specs, job.columns, job.source)
+    finally:
+        del _THREAD_STATE.stop
+    assert len(run_batch(job.base, job.specs[:1], job.columns, job.source)) == 1
+
+
 # ---------------------------------------------------------------------------
 # bad input on the command line
 # ---------------------------------------------------------------------------
@@ -297,6 +377,10 @@ def test_killed_cli_job_resumes(tmp_path):
         (["montecarlo", "--n", "-4"], "--n"),
         (["montecarlo", "--n", "3", "--dist", "plant.K=uniform:3:1"], "empty range"),
         (["montecarlo", "--n", "3", "--workers", "0"], "--workers"),
+        (["montecarlo", "--n", "3", "--threads", "0"], "--threads"),
+        (["montecarlo", "--n", "3", "--threads", "2", "--workers", "2"], "--threads"),
+        (["sweep", "--param", "plant.K=1,2", "--threads", "2", "--scheduler", "tcp://127.0.0.1:1"],
+         "--threads"),
         (["sweep", "--param", "plant.K=1,2", "--scheduler", "tcp://127.0.0.1:1",
           "--connect-timeout", "0.5"], "cannot reach a dask scheduler"),
     ],

@@ -35,6 +35,7 @@ import dataclasses
 import hashlib
 import inspect
 import sys
+import threading
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -46,6 +47,8 @@ _THIS = sys.modules[__name__]
 _OWNERS: dict[type, type] = {}
 _CLASSES: dict[tuple[type, tuple[str, ...]], type] = {}
 _SOURCE_HASH: dict[type, str] = {}
+#: record classes are created once even when runs on threads build their first records together
+_LOCK = threading.Lock()
 
 
 def _source_hash(cls: type) -> str:
@@ -66,17 +69,24 @@ def record_class(cls: type, names: tuple[str, ...]) -> type:
     key = (cls, names)
     rc = _CLASSES.get(key)
     if rc is None:
-        digest = hashlib.sha256(
-            ("|".join(names) + _source_hash(cls) + cls.__module__).encode()
-        ).hexdigest()[:12]
-        name = f"{cls.__name__}Record_{digest}"
-        rc = NamedTuple(name, [(n, Any) for n in names])
-        rc.__module__ = __name__
-        rc.__qualname__ = name
-        rc.__doc__ = f"Compiled parameter record of :class:`{cls.__module__}.{cls.__qualname__}`."
-        setattr(_THIS, name, rc)
-        _CLASSES[key] = rc
-        _OWNERS[rc] = cls
+        with _LOCK:
+            return _CLASSES.get(key) or _new_record_class(cls, names, key)
+    return rc
+
+
+def _new_record_class(cls: type, names: tuple[str, ...], key: tuple) -> type:
+    """Create, register and return the record class of ``record_class`` (called under the lock)."""
+    digest = hashlib.sha256(
+        ("|".join(names) + _source_hash(cls) + cls.__module__).encode()
+    ).hexdigest()[:12]
+    name = f"{cls.__name__}Record_{digest}"
+    rc = NamedTuple(name, [(n, Any) for n in names])
+    rc.__module__ = __name__
+    rc.__qualname__ = name
+    rc.__doc__ = f"Compiled parameter record of :class:`{cls.__module__}.{cls.__qualname__}`."
+    setattr(_THIS, name, rc)
+    _CLASSES[key] = rc
+    _OWNERS[rc] = cls
     return rc
 
 

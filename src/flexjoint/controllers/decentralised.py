@@ -169,8 +169,8 @@ class Decentralised(ControllerBase):
             joints=recs,
             shifted=self.shifted,
             # scratch of _shift (a joint's shifted measurement and reference row): overwritten
-            # before every use, so results do not depend on it; the compiled code holds the GIL
-            # (no nogil), so two runs of one process never write it at the same time
+            # before every use, so results do not depend on it; every record has its own (built
+            # here), so runs on threads (the engine releases the GIL) never share it
             xbuf=np.zeros(4),
             ybuf=np.zeros(N_DERIV),
             **op,

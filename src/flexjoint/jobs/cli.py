@@ -60,7 +60,15 @@ def _add_common(p: argparse.ArgumentParser, *, resumable: bool = True) -> None:
         type=int,
         default=None,
         metavar="W",
-        help="local worker processes (default: every core; 1 runs in-process)",
+        help="run on W local worker processes instead of threads (1 runs in-process)",
+    )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        metavar="T",
+        help="run T batches at once on threads of this one process (the default, one per core: "
+             "the compiled engine releases the GIL, so one start and one compilation)",
     )
     p.add_argument(
         "--scheduler",
@@ -289,8 +297,11 @@ def _executor(args: argparse.Namespace, workers: int | None = None):
         raise ConfigError("--connect-timeout", f"must be > 0 (got {args.connect_timeout!r})")
     if args.scheduler is not None and not args.scheduler.strip():
         raise ConfigError("--scheduler", "must be an address like tcp://host:8786")
-    return make_executor(workers or args.workers, args.scheduler,
-                         connect_timeout=args.connect_timeout)
+    threads = getattr(args, "threads", None)
+    if threads is not None and args.workers is not None:
+        raise ConfigError("--threads", "and --workers are two ways to run at once; give one")
+    return make_executor(None if threads is not None else workers or args.workers, args.scheduler,
+                         connect_timeout=args.connect_timeout, threads=threads)
 
 
 def _run_job(args: argparse.Namespace, job) -> tuple[int, Any]:
@@ -479,6 +490,8 @@ def _add_compare(subparsers: Any) -> None:
     p.add_argument("--t-end", type=float, metavar="T", help="horizon, s (default: the scenario's)")
     p.add_argument("--workers", type=int, metavar="W",
                    help="worker processes (default: one per CPU; 1 = in this process)")
+    p.add_argument("--threads", type=int, metavar="T",
+                   help="run T batches at once on threads of this process instead of --workers")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="run on a dask.distributed scheduler, e.g. tcp://host:8786 (the executor "
                         "of sweep and montecarlo)")
@@ -510,7 +523,7 @@ def _compare_command_line(args: Any, preset: str | None) -> str:
         parts += ["--set", item]
     for flag, v in (("--controllers", args.controllers), ("--triggers", args.triggers),
                     ("--t-end", args.t_end), ("--workers", args.workers),
-                    ("--scheduler", args.scheduler)):
+                    ("--threads", args.threads), ("--scheduler", args.scheduler)):
         if v is not None:
             parts += [flag, f"{v:g}" if isinstance(v, float) else str(v)]
     if args.sweep_points != 5:

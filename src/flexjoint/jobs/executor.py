@@ -14,7 +14,11 @@ Executors:
   else a :class:`concurrent.futures.ProcessPoolExecutor` (``spawn`` start
   method) with ``workers`` processes; each worker watches its parent and
   exits within :data:`PARENT_POLL_S` seconds when the parent is gone (killed
-  with SIGKILL, say), so no worker outlives the command;
+  with SIGKILL, say), so no worker outlives the command. With
+  ``threads=True`` the tasks go on ``workers`` threads of this process
+  instead: the compiled engine releases the GIL, so the runs go on at the
+  same time with one process, one import and one compilation (the Python
+  around each run, about 1 to 2 % of it, takes turns);
 * :class:`DaskExecutor` - a running ``dask.distributed`` scheduler
   (``distributed.Client(address)``, short connect timeout); the workers
   need flexjoint installed.
@@ -34,7 +38,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -55,6 +59,7 @@ __all__ = [
     "JobReport",
     "run_one",
     "run_batch",
+    "BatchStopped",
     "LocalExecutor",
     "DaskExecutor",
     "make_executor",
@@ -65,6 +70,14 @@ __all__ = [
 
 #: how often a pool worker checks that its parent process is alive, s
 PARENT_POLL_S = 0.5
+
+#: per thread of a thread executor: ``stop``, the executor's event set when it is closed
+_THREAD_STATE = threading.local()
+
+
+def _thread_init(stop: threading.Event) -> None:
+    """Thread-executor initializer: batches on this thread stop between runs once ``stop`` is set."""
+    _THREAD_STATE.stop = stop
 
 
 @dataclass(frozen=True)
@@ -207,15 +220,30 @@ def run_one(
     return row
 
 
+class BatchStopped(Exception):
+    """A batch left between two runs because its thread executor is shutting down (Ctrl-C)."""
+
+
 def run_batch(
     base: dict[str, Any],
     specs: Sequence[RunSpec],
     columns: Sequence[Column] = (),
     source: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """Rows of a batch of runs, computed one after the other in this process (one :class:`BatchRunner`)."""
+    """Rows of a batch of runs, computed one after the other in this process (one :class:`BatchRunner`).
+
+    On a thread of a :class:`LocalExecutor` that is being closed after an
+    interruption, it stops between two runs (:class:`BatchStopped`; the
+    batch is not written and ``--resume`` reruns it).
+    """
     runner = BatchRunner()
-    return [run_one(base, s, columns, source, runner) for s in specs]
+    stop = getattr(_THREAD_STATE, "stop", None)
+    rows = []
+    for s in specs:
+        if stop is not None and stop.is_set():
+            raise BatchStopped("the executor was closed")
+        rows.append(run_one(base, s, columns, source, runner))
+    return rows
 
 
 # ---------------------------------------------------------------------------
@@ -246,21 +274,30 @@ def _watch_parent(parent: int) -> None:
 
 
 class LocalExecutor:
-    """Embedded executor: in-process for one worker, else a process pool.
+    """Embedded executor: in-process for one worker, else a process pool or threads.
 
     Parameters
     ----------
     workers : int or None
-        Worker processes (>= 1); ``None`` uses every core.
+        Tasks at once (>= 1); ``None`` uses every core.
+    threads : bool
+        Run the tasks on ``workers`` threads of this process instead of
+        worker processes (the compiled engine releases the GIL). After a
+        Ctrl-C (``close(kill=True)``) each thread stops after its current run
+        (compiled code cannot be interrupted); unfinished batches are not
+        written.
     """
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(self, workers: int | None = None, *, threads: bool = False) -> None:
         if workers is None:
             workers = default_workers()
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ConfigError("--workers", f"must be an integer >= 1 (got {workers!r})")
+            raise ConfigError("--workers" if not threads else "--threads",
+                              f"must be an integer >= 1 (got {workers!r})")
         self.workers = workers
+        self.threads = bool(threads)
         self._pool = None
+        self._stop: threading.Event | None = None
 
     @property
     def slots(self) -> int:
@@ -269,7 +306,11 @@ class LocalExecutor:
 
     def describe(self) -> str:
         """One line for logs."""
-        return "in-process" if self.workers == 1 else f"{self.workers} local worker processes"
+        if self.workers == 1:
+            return "in-process"
+        if self.threads:
+            return f"{self.workers} threads in this process"
+        return f"{self.workers} local worker processes"
 
     def run(self, fn: Callable, tasks: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
         """Run ``fn(*args)`` per task; yield ``(index, result or exception)`` as they finish."""
@@ -282,10 +323,16 @@ class LocalExecutor:
                 yield i, out
             return
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=get_context("spawn"),
-                initializer=_watch_parent, initargs=(os.getpid(),),
-            )
+            if self.threads:
+                self._stop = threading.Event()
+                self._pool = ThreadPoolExecutor(max_workers=self.workers,
+                                                thread_name_prefix="flexjoint-run",
+                                                initializer=_thread_init, initargs=(self._stop,))
+            else:
+                self._pool = ProcessPoolExecutor(
+                    max_workers=self.workers, mp_context=get_context("spawn"),
+                    initializer=_watch_parent, initargs=(os.getpid(),),
+                )
         futures = {self._pool.submit(fn, *args): i for i, args in enumerate(tasks)}
         try:
             for fut in as_completed(futures):
@@ -300,8 +347,10 @@ class LocalExecutor:
         if self._pool is None:
             return
         if kill:  # unfinished batches are not written; --resume reruns them
-            for proc in list(getattr(self._pool, "_processes", {}).values()):
+            for proc in list(getattr(self._pool, "_processes", {}).values()):  # none for threads
                 proc.terminate()
+            if self._stop is not None:  # threads cannot be killed: they stop after their current run
+                self._stop.set()
         self._pool.shutdown(wait=not kill, cancel_futures=True)
         self._pool = None
 
@@ -420,11 +469,22 @@ class DaskExecutor:
 
 
 def make_executor(
-    workers: int | None = None, scheduler: str | None = None, *, connect_timeout: float = 5.0
+    workers: int | None = None, scheduler: str | None = None, *, connect_timeout: float = 5.0,
+    threads: int | None = None,
 ) -> LocalExecutor | DaskExecutor:
-    """A :class:`DaskExecutor` when ``scheduler`` is given, else a :class:`LocalExecutor`."""
+    """A :class:`DaskExecutor` when ``scheduler`` is given, else a :class:`LocalExecutor`:
+    ``threads`` threads of this process when given, ``workers`` processes when given, else one
+    thread per core (docs/scale.md: faster than processes on every job measured)."""
     if scheduler:
+        if threads is not None:
+            raise ConfigError("--threads", "runs on this machine; it cannot be combined with --scheduler")
         return DaskExecutor(scheduler, timeout=connect_timeout)
+    if threads is not None:
+        if workers is not None:
+            raise ConfigError("--threads", "and --workers are two ways to run at once; give one")
+        return LocalExecutor(threads, threads=True)
+    if workers is None:  # the default: one thread per core (measured faster than processes)
+        return LocalExecutor(default_workers(), threads=True)
     return LocalExecutor(workers)
 
 

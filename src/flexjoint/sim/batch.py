@@ -20,15 +20,13 @@ per run of the batch (5.6 MB each for this scenario) or compute the metrics
 a second time in compiled code, and on two cores a process pool already
 runs two runs at once.
 
-A prototype was measured (2026-12-17; ``benchmarks/bench_batched_call.py``,
-docs/performance.md): ``run_kernel`` called in a ``prange`` over numba typed
-lists of the runs' records and recordings gives the same trajectories bit for
-bit and ran 16 runs of ``paper-tuned-v1`` 1.6 to 2.7 times faster than
-``simulate`` one after the other in one process, on 2 threads, as a process
-pool does; but filling the typed lists costs about 2.8 s in every new process
-(numba compiles the lists' methods for each record type and does not cache
-them), more than the pool's start, and the Python around each run would run
-on one core. So the jobs use the pool.
+Runs of a batch on threads of one process: :func:`~flexjoint.sim.engine.run_kernel`
+releases the GIL, so the jobs' executor (``LocalExecutor(threads=True)``,
+``--threads``) gets the effect of one batched call (one process, one
+compilation, every core busy) without a second compiled function. One
+compiled call with a ``prange`` over runs was tried twice and is refused by
+numba's parallel lowering unless the records go in typed lists, which cost
+about 2.8 s per process (docs/performance.md, "Batched runs").
 """
 
 from __future__ import annotations

@@ -258,7 +258,7 @@ def _plant_sample(plant, y, nx, u, h, m, bound, k1, k2, k3, k4, tmp):
     return m, -1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def run_kernel(plant, ctrl, trig, sat, ref, opts, x0, noise, out, sizes, net, chan):
     """Run one closed loop and fill the recording ``out`` (a :class:`~flexjoint.sim.simulate.Recording`).
 
@@ -278,6 +278,13 @@ def run_kernel(plant, ctrl, trig, sat, ref, opts, x0, noise, out, sizes, net, ch
     the offending signal when ``status == DIVERGED`` (else -1),
     ``transmissions`` the samples at which at least one actuator was updated
     (recorded or not); ``out.updates[i]`` counts actuator ``i``'s updates.
+
+    It releases the GIL (``nogil``): runs of their own records and
+    recordings go on threads of one process at the same time
+    (:class:`flexjoint.jobs.executor.LocalExecutor` with ``threads=True``,
+    a Dask worker's threads). It writes nothing but ``out``, its own
+    buffers and a record's declared scratch arrays, so two threads must not
+    share one run's records or recording.
     """
     h, m, n_samples, bound = opts.h, opts.steps_per_sample, opts.n_samples, opts.divergence_bound
     every = opts.record_every
