@@ -211,6 +211,23 @@ def test_same_rows_with_1_and_2_workers_threads_and_dask(tmp_path, dask_cluster)
             pd.testing.assert_frame_equal(df, ref, check_exact=True)
 
 
+def test_mujoco_runs_on_threads_give_the_rows_of_one_process(tmp_path):
+    """MuJoCo's passive-force callback is process-wide and no model compiles while it is
+    installed, so MuJoCo runs on threads take turns (plants.mujoco_backend.MUJOCO_LOCK); without
+    that, about half of these runs were stored as error rows, at random."""
+    sets = [*SHORT, "plant.backend=mujoco"]
+    job = sweep_job(fj.load_preset("pd-v1", sets), {"preset": "pd-v1", "set": sets},
+                    ["controller.kp=1:30:8"])
+    rows = {}
+    for name, ex in (("w1", LocalExecutor(1)), ("t2", LocalExecutor(2, threads=True))):
+        with ex:
+            rep = execute(job, tmp_path / name, ex, batch_size=1, progress=False)
+        assert rep.complete and rep.n_runs == 8
+        rows[name] = frame(tmp_path / name)
+    assert set(rows["t2"]["status"]) == {"ok"}, rows["t2"][["status", "error"]]
+    pd.testing.assert_frame_equal(rows["t2"], rows["w1"], check_exact=True)
+
+
 def test_the_engine_lets_other_threads_run_while_it_runs():
     """run_kernel releases the GIL: this thread keeps running Python while a run goes on in another.
 
@@ -315,14 +332,16 @@ def test_killed_cli_job_resumes(tmp_path):
     assert row == again.specs[37].overrides
 
 
-def test_interrupted_threads_stop_after_their_run_and_the_job_resumes(tmp_path):
-    """Ctrl-C with the default executor (threads): the command ends within about one run, not
-    after the batches of 12 runs in progress (four batches on two threads: when the first part
-    appears, both threads are in a batch); whole batches are kept; --resume runs the rest once."""
+def test_interrupted_threads_end_the_command_at_once_and_the_job_resumes(tmp_path):
+    """Ctrl-C with the default executor (threads): the command ends at once, not after the runs
+    in progress (compiled, so a thread cannot leave one; the command ends the process once it
+    has unwound); whole batches are kept and --resume runs the rest once. Run 0 is 100 times
+    longer than the others and is still going when the first part (a short run) appears:
+    waiting for it would take most of its time."""
     out = tmp_path / "t"
-    args = ["sweep", "--preset", "pd-v1", "--set", "sim.t_end=100.0", "--param",
-            "controller.kp=1:30:48", "--seed", "0", "--out", str(out), "--threads", "2",
-            "--batch-size", "12", "--no-progress", "--no-figures"]
+    args = ["sweep", "--preset", "pd-v1", "--param", "sim.t_end=2000,20,20,20", "--seed", "0",
+            "--out", str(out), "--threads", "2", "--batch-size", "1", "--no-progress",
+            "--no-figures"]
     proc = subprocess.Popen([sys.executable, "-m", "flexjoint", *args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
@@ -334,34 +353,43 @@ def test_interrupted_threads_stop_after_their_run_and_the_job_resumes(tmp_path):
         os.kill(proc.pid, signal.SIGINT)
         rc = proc.wait(timeout=60)
         took = time.monotonic() - t0
+        err = proc.stderr.read()
     finally:
         if proc.poll() is None:
             proc.kill()
         proc.wait()
-    assert rc == 130
-    before = len(pd.read_parquet(out / "results.parquet"))
-    assert before % 12 == 0 and 12 <= before < 48, before  # whole batches only
-    one_run = pd.read_parquet(out / "results.parquet")["wall_s"].median()
-    assert took < 2.0 * one_run + 0.4 < 6.0 * one_run, (took, one_run)  # not the 12 runs of a batch
+    # one line (after the compile notice of an empty cache), no traceback
+    assert rc == 130 and err.strip().splitlines()[-1] == "flexjoint: interrupted", err
+    assert "Traceback" not in err, err
+    kept = pd.read_parquet(out / "results.parquet")
+    assert 1 <= len(kept) < 4 and 0 not in set(kept["run_id"]), kept  # the long run was going
     assert main([*args, "--resume"]) == 0
-    assert frame(out)["run_id"].tolist() == list(range(48))
+    df = pd.read_parquet(out / "results.parquet").sort_values("run_id")
+    assert df["run_id"].tolist() == list(range(4))
+    long_run = float(df["wall_s"].iloc[0])
+    assert took < 0.3 * long_run + 0.3 < long_run, (took, long_run)  # not after the long run
 
 
 def test_run_batch_on_a_stopped_thread_runs_nothing():
     import threading
 
+    from flexjoint.compare import build_specs, run_compare_batch
     from flexjoint.jobs.executor import _THREAD_STATE, BatchStopped, run_batch
 
     job = mixed_job()
+    specs = build_specs(base_cfg(), [("pd_gravity", "fixed")], sweep_points=5, frontier=False)[:1]
     stop = threading.Event()
     stop.set()
     _THREAD_STATE.stop = stop
     try:
         with pytest.raises(BatchStopped):
             run_batch(job.base, job.specs, job.columns, job.source)
+        with pytest.raises(BatchStopped):  # compare's batches too
+            run_compare_batch(specs)
     finally:
         del _THREAD_STATE.stop
     assert len(run_batch(job.base, job.specs[:1], job.columns, job.source)) == 1
+    assert len(run_compare_batch(specs)) == 1
 
 
 # ---------------------------------------------------------------------------

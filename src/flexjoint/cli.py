@@ -58,6 +58,7 @@ from .cliargs import (
 from .config import Config, dumps_config
 from .errors import ConfigError
 from .jobs import cli as jobs_cli
+from .jobs.executor import RUN_THREAD_PREFIX
 from .presets import list_presets
 from .scenario import load_scenario
 
@@ -363,7 +364,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``flexjoint: error: <field>: <message>`` on stderr and returns 2. Ctrl-C
     (SIGINT) and SIGTERM unwind the command (temporary files and folders are
     removed, worker processes stopped, finished job batches kept), print one
-    line and return 130 and 143.
+    line and return 130 and 143. As the command, with runs still going on
+    threads of the jobs' executor (compiled code, which cannot be
+    interrupted), it then ends the process at once (:func:`os._exit`)
+    instead of waiting for them.
 
     Run as the command itself (``argv`` None: the ``flexjoint`` script, ``python -m
     flexjoint``), it freezes the garbage collector's objects when the command is done
@@ -380,13 +384,38 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return _main(argv)
+        code = _main(argv)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
         if argv is None:  # the process's command, not a call from Python (docstring)
             gc.collect(1)
             gc.freeze()
+    if argv is None and code in (EXIT_INTERRUPTED, EXIT_TERMINATED) and _runs_on_threads():
+        _exit_now(code)
+    return code
+
+
+def _runs_on_threads() -> bool:
+    """Whether threads of the jobs' executor are still in a run (compiled code: not interruptible)."""
+    return any(t.name.startswith(RUN_THREAD_PREFIX) and t.is_alive() for t in threading.enumerate())
+
+
+def _exit_now(code: int) -> None:
+    """End the interrupted command now, not after the runs in progress on threads.
+
+    Python would wait at exit for each thread's current run (minutes for a
+    long horizon), and a second Ctrl-C in that wait prints a traceback. By
+    now the command has unwound: finished batches are written (atomically),
+    temporaries removed, files closed; the runs in progress are discarded,
+    as a killed worker process's are, and ``--resume`` reruns them.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def _main(argv: Sequence[str] | None) -> int:

@@ -70,7 +70,7 @@ from .controllers.decentralised import Decentralised
 from .errors import ConfigError
 from .frontier import DEFAULT_DELTAS, frontier_configs, frontier_points, frontier_updates_at
 from .io import atomic_dir, write_json_atomic, write_text_atomic
-from .jobs.executor import LocalExecutor, auto_batch_size, chunks, default_workers
+from .jobs.executor import LocalExecutor, auto_batch_size, chunks, default_workers, raise_if_stopped
 from .triggers import TRIGGERS
 from .triggers.actuators import PerActuator, VectorTrigger
 
@@ -341,8 +341,16 @@ def run_one_compare(spec: CompareRun) -> tuple[dict[str, Any], Any]:
 
 
 def run_compare_batch(specs: Sequence[CompareRun]) -> list[tuple[dict[str, Any], Any]]:
-    """One executor task: the specs of a batch, simulated one after the other."""
-    return [run_one_compare(s) for s in specs]
+    """One executor task: the specs of a batch, simulated one after the other.
+
+    On a thread executor being closed (Ctrl-C) it stops between two runs
+    (:func:`flexjoint.jobs.executor.raise_if_stopped`).
+    """
+    out = []
+    for s in specs:
+        raise_if_stopped()
+        out.append(run_one_compare(s))
+    return out
 
 
 @dataclass

@@ -292,7 +292,11 @@ def _scenario(args: argparse.Namespace, extra_sets: list[str] = ()):
 
 
 def _executor(args: argparse.Namespace, workers: int | None = None):
-    """The executor of ``--workers`` (or ``workers`` when given) / ``--scheduler``."""
+    """The executor of ``--threads`` / ``--workers`` (or ``workers`` when given) / ``--scheduler``.
+
+    Neither ``--threads`` nor ``--workers`` (nor ``workers``): one thread per core
+    (:func:`~flexjoint.jobs.executor.make_executor`).
+    """
     if args.connect_timeout is None or not args.connect_timeout > 0:
         raise ConfigError("--connect-timeout", f"must be > 0 (got {args.connect_timeout!r})")
     if args.scheduler is not None and not args.scheduler.strip():

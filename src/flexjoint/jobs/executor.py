@@ -18,7 +18,11 @@ Executors:
   ``threads=True`` the tasks go on ``workers`` threads of this process
   instead: the compiled engine releases the GIL, so the runs go on at the
   same time with one process, one import and one compilation (the Python
-  around each run, about 1 to 2 % of it, takes turns);
+  around each run, about 1 to 2 % of it, takes turns; MuJoCo runs take
+  turns whole, :data:`flexjoint.plants.mujoco_state.MUJOCO_LOCK`).
+  :func:`make_executor` (the ``sweep``, ``montecarlo`` and ``tune``
+  commands) uses threads unless given ``workers``; ``LocalExecutor()``
+  itself uses processes unless given ``threads=True``;
 * :class:`DaskExecutor` - a running ``dask.distributed`` scheduler
   (``distributed.Client(address)``, short connect timeout); the workers
   need flexjoint installed.
@@ -60,6 +64,7 @@ __all__ = [
     "run_one",
     "run_batch",
     "BatchStopped",
+    "raise_if_stopped",
     "LocalExecutor",
     "DaskExecutor",
     "make_executor",
@@ -70,6 +75,9 @@ __all__ = [
 
 #: how often a pool worker checks that its parent process is alive, s
 PARENT_POLL_S = 0.5
+
+#: name prefix of a thread executor's threads (the command ends at once on Ctrl-C while they run)
+RUN_THREAD_PREFIX = "flexjoint-run"
 
 #: per thread of a thread executor: ``stop``, the executor's event set when it is closed
 _THREAD_STATE = threading.local()
@@ -237,13 +245,22 @@ def run_batch(
     batch is not written and ``--resume`` reruns it).
     """
     runner = BatchRunner()
-    stop = getattr(_THREAD_STATE, "stop", None)
     rows = []
     for s in specs:
-        if stop is not None and stop.is_set():
-            raise BatchStopped("the executor was closed")
+        raise_if_stopped()
         rows.append(run_one(base, s, columns, source, runner))
     return rows
+
+
+def raise_if_stopped() -> None:
+    """Raise :class:`BatchStopped` on a thread of a :class:`LocalExecutor` that is being closed.
+
+    A batch task calls it between two runs (the runs themselves are compiled
+    code, which cannot be interrupted); elsewhere it does nothing.
+    """
+    stop = getattr(_THREAD_STATE, "stop", None)
+    if stop is not None and stop.is_set():
+        raise BatchStopped("the executor was closed")
 
 
 # ---------------------------------------------------------------------------
@@ -284,8 +301,10 @@ class LocalExecutor:
         Run the tasks on ``workers`` threads of this process instead of
         worker processes (the compiled engine releases the GIL). After a
         Ctrl-C (``close(kill=True)``) each thread stops after its current run
-        (compiled code cannot be interrupted); unfinished batches are not
-        written.
+        (compiled code cannot be interrupted; a batch task checks
+        :func:`raise_if_stopped` between runs); unfinished batches are not
+        written. The ``flexjoint`` command does not wait for those runs: once
+        it has unwound it ends the process (:func:`flexjoint.cli.main`).
     """
 
     def __init__(self, workers: int | None = None, *, threads: bool = False) -> None:
@@ -326,7 +345,7 @@ class LocalExecutor:
             if self.threads:
                 self._stop = threading.Event()
                 self._pool = ThreadPoolExecutor(max_workers=self.workers,
-                                                thread_name_prefix="flexjoint-run",
+                                                thread_name_prefix=RUN_THREAD_PREFIX,
                                                 initializer=_thread_init, initargs=(self._stop,))
             else:
                 self._pool = ProcessPoolExecutor(

@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -62,7 +61,7 @@ from ..robots.plants import RobotPlant
 from ..sim.loop import hybrid_loop
 from ..sim.simulate import initial_state, noise_matrix
 from ..stepper import ControllerRuntime
-from .mujoco_state import clear_warnings, first_bad, warned
+from .mujoco_state import MUJOCO_LOCK, clear_warnings, first_bad, warned
 
 __all__ = [
     "build_model",
@@ -209,13 +208,13 @@ def build_model(plant: PlantParams, h: float, *, friction_eval: str = "stage") -
         Two dofs: ``0`` the link ``q``, ``1`` the rotor ``q_m``.
     """
     mj = _mujoco()
-    return mj.MjModel.from_xml_string(model_xml(plant, h, friction_eval=friction_eval))
+    with MUJOCO_LOCK:  # not while another thread has the friction callback installed
+        return mj.MjModel.from_xml_string(model_xml(plant, h, friction_eval=friction_eval))
 
 
 # ---------------------------------------------------------------------------
 # friction: passive-force callback (every RK4 stage) or held over the step
 # ---------------------------------------------------------------------------
-_cb_lock = threading.Lock()
 _cb_depth = 0
 _cb_prev: Callable[[Any, Any], None] | None = None
 
@@ -261,22 +260,23 @@ def friction_callback() -> Iterator[None]:
 
     MuJoCo's Python bindings cannot compile a model (``MjModel.from_xml_*``)
     while a Python passive callback is installed, so build models before
-    entering the block (as :func:`open_loop` and :func:`simulate_mujoco` do),
-    and do not compile models in other threads while it is active; use
-    ``friction_eval="step"`` where that matters.
+    entering the block (as :func:`open_loop` and :func:`simulate_mujoco` do).
+    The block holds :data:`flexjoint.plants.mujoco_state.MUJOCO_LOCK`, which flexjoint's model builders
+    take too: another thread's :func:`build_model` waits for the block's end
+    (so MuJoCo runs on threads take turns); models compiled by other code in
+    other threads meanwhile still fail (use ``friction_eval="step"`` there).
     """
     global _cb_depth, _cb_prev, _cb_cache
     mj = _mujoco()
-    with _cb_lock:
+    with MUJOCO_LOCK:  # for the whole block: no model is compiled by flexjoint meanwhile
         if _cb_depth == 0:
             current = mj.get_mjcb_passive()
             _cb_prev = None if current is _passive_friction else current
             mj.set_mjcb_passive(_passive_friction)
         _cb_depth += 1
-    try:
-        yield
-    finally:
-        with _cb_lock:
+        try:
+            yield
+        finally:
             _cb_depth -= 1
             if _cb_depth == 0:
                 mj.set_mjcb_passive(_cb_prev)

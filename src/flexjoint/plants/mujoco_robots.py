@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..robots.mjcf import to_mjcf
-from .mujoco_state import clear_warnings, first_bad, warned
+from .mujoco_state import MUJOCO_LOCK, clear_warnings, first_bad, warned
 
 __all__ = ["RobotMujocoPlant", "build_robot_model", "simulate_mujoco_robot"]
 
@@ -32,7 +32,8 @@ def build_robot_model(plant: Any, h: float) -> Any:
     if any(v > 0.0 for v in plant.fc):
         raise ConfigError("plant.fc", "must be 0 with plant.backend = 'mujoco' (no smooth Coulomb friction "
                           "there); use backend = 'analytic'")
-    return mujoco.MjModel.from_xml_string(to_mjcf(plant.robot(), h))
+    with MUJOCO_LOCK:  # not while another thread has the single link's friction callback installed
+        return mujoco.MjModel.from_xml_string(to_mjcf(plant.robot(), h))
 
 
 class RobotMujocoPlant:

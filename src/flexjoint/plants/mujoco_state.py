@@ -1,18 +1,28 @@
-"""MuJoCo's bad-state signals, read the same way by the single-link and the robot back-ends.
+"""MuJoCo's process-wide state as the single-link and the robot back-ends share it.
 
 MuJoCo resets a simulation whose state went bad and counts it in its warnings;
 the back-ends clear those counters before a sample, read them after it, and
 name the first offending signal as the engine does (plant states, then
-controller states).
+controller states). :data:`MUJOCO_LOCK` orders model compilation against the
+single link's process-wide friction callback.
 """
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import numpy as np
 
-__all__ = ["clear_warnings", "warned", "first_bad"]
+__all__ = ["MUJOCO_LOCK", "clear_warnings", "warned", "first_bad"]
+
+#: Held (re-entrant) while flexjoint compiles a MuJoCo model and while the single link's
+#: friction callback is installed (:func:`flexjoint.plants.mujoco_backend.friction_callback`):
+#: the callback is process-wide, and MuJoCo's Python bindings cannot compile a model while a
+#: Python passive callback is installed. So MuJoCo runs on threads of one process (the jobs'
+#: default executor) take turns instead of failing at random; runs side by side need worker
+#: processes (``--workers``).
+MUJOCO_LOCK = threading.RLock()
 
 _BAD_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")
 
