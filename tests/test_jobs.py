@@ -213,7 +213,7 @@ def test_same_rows_with_1_and_2_workers_threads_and_dask(tmp_path, dask_cluster)
 
 def test_mujoco_runs_on_threads_give_the_rows_of_one_process(tmp_path):
     """MuJoCo's passive-force callback is process-wide and no model compiles while it is
-    installed, so MuJoCo runs on threads take turns (plants.mujoco_backend.MUJOCO_LOCK); without
+    installed, so MuJoCo runs on threads take turns (plants.mujoco_state.MUJOCO_LOCK); without
     that, about half of these runs were stored as error rows, at random."""
     sets = [*SHORT, "plant.backend=mujoco"]
     job = sweep_job(fj.load_preset("pd-v1", sets), {"preset": "pd-v1", "set": sets},
@@ -340,8 +340,8 @@ def test_interrupted_threads_end_the_command_at_once_and_the_job_resumes(tmp_pat
     waiting for it would take most of its time."""
     out = tmp_path / "t"
     args = ["sweep", "--preset", "pd-v1", "--param", "sim.t_end=2000,20,20,20", "--seed", "0",
-            "--out", str(out), "--threads", "2", "--batch-size", "1", "--no-progress",
-            "--no-figures"]
+            "--set", "sim.record_every=100", "--out", str(out), "--threads", "2",
+            "--batch-size", "1", "--no-progress", "--no-figures"]
     proc = subprocess.Popen([sys.executable, "-m", "flexjoint", *args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:

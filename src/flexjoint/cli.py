@@ -364,10 +364,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``flexjoint: error: <field>: <message>`` on stderr and returns 2. Ctrl-C
     (SIGINT) and SIGTERM unwind the command (temporary files and folders are
     removed, worker processes stopped, finished job batches kept), print one
-    line and return 130 and 143. As the command, with runs still going on
-    threads of the jobs' executor (compiled code, which cannot be
-    interrupted), it then ends the process at once (:func:`os._exit`)
-    instead of waiting for them.
+    line and return 130 and 143 (the command, :func:`console_main`, then
+    ends at once if runs are still going on threads).
 
     Run as the command itself (``argv`` None: the ``flexjoint`` script, ``python -m
     flexjoint``), it freezes the garbage collector's objects when the command is done
@@ -391,7 +389,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         if argv is None:  # the process's command, not a call from Python (docstring)
             gc.collect(1)
             gc.freeze()
-    if argv is None and code in (EXIT_INTERRUPTED, EXIT_TERMINATED) and _runs_on_threads():
+    return code
+
+
+def console_main() -> int:
+    """The ``flexjoint`` command and ``python -m flexjoint``: :func:`main`, then the process's end.
+
+    After an interruption (130, 143) with runs still going on threads of the
+    jobs' executor (compiled code, which cannot be interrupted), it ends the
+    process at once (:func:`os._exit`) instead of waiting for those runs.
+    A session that calls :func:`main` (IPython's ``%run -m flexjoint``, tests)
+    is never ended this way.
+    """
+    code = main()
+    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED) and _runs_on_threads():
         _exit_now(code)
     return code
 

@@ -263,8 +263,10 @@ def friction_callback() -> Iterator[None]:
     entering the block (as :func:`open_loop` and :func:`simulate_mujoco` do).
     The block holds :data:`flexjoint.plants.mujoco_state.MUJOCO_LOCK`, which flexjoint's model builders
     take too: another thread's :func:`build_model` waits for the block's end
-    (so MuJoCo runs on threads take turns); models compiled by other code in
-    other threads meanwhile still fail (use ``friction_eval="step"`` there).
+    (so single-link MuJoCo runs on threads take turns), and so must not be
+    waited for inside the block; exit the block on the thread that entered
+    it. Models compiled by other code in other threads meanwhile still fail
+    (use ``friction_eval="step"`` there).
     """
     global _cb_depth, _cb_prev, _cb_cache
     mj = _mujoco()
