@@ -239,6 +239,24 @@ def test_compare_runs_on_the_jobs_executors_with_the_same_numbers(tmp_path, caps
     for a, b in zip(data["runs"] + data["sweeps"], local.runs + local.sweeps, strict=True):
         assert (a["name"], a["updates"], a["rms_z1"]) == (b["name"], b["updates"], b["rms_z1"])
     assert "--scheduler" in (out / "COMPARE.md").read_text()
+    # the default executor (threads of this process, 2 for the 4 runs here): every number the same
+    threads = tmp_path / "t"
+    assert main(["compare", "--preset", "pd-v1", "--t-end", "0.5", "--controllers", "pd_gravity",
+                 "--triggers", "fixed", "--sweep-points", "3", "--no-frontier", "--no-progress",
+                 "--out", str(threads)]) == 0
+    assert "--threads" not in (threads / "COMPARE.md").read_text()  # the defaults are not echoed
+    from flexjoint.cli import build_parser
+    from flexjoint.jobs.cli import _executor
+
+    ex = _executor(build_parser().parse_args(["compare", "--out", "x"]), 2)
+    assert (ex.threads, ex.workers) == (True, 2)
+    ex = _executor(build_parser().parse_args(["compare", "--out", "x", "--workers", "2"]), 2)
+    assert (ex.threads, ex.workers) == (False, 2)
+    tdata = json.loads((threads / "metrics.json").read_text())
+    for a, b in zip(tdata["runs"] + tdata["sweeps"], data["runs"] + data["sweeps"], strict=True):
+        a, b = dict(a), dict(b)
+        a.pop("wall_time_s", None), b.pop("wall_time_s", None)
+        assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
     capsys.readouterr()
 
 

@@ -39,8 +39,10 @@ For each run with a threshold rule, the threshold is swept over
 ``sweep_points`` values from 1/4 to 4 times its value (a curve on the
 Pareto figure), and the reference frontier (:mod:`flexjoint.frontier`) is
 computed on the same scenario. Runs go in batches to the jobs' executor
-(:class:`flexjoint.jobs.executor.LocalExecutor`, a process pool; numba
-caches the compiled engine on disk, so each worker loads it once).
+(:class:`flexjoint.jobs.executor.LocalExecutor`: from Python a process pool
+unless one is passed; numba caches the compiled engine on disk, so each
+worker loads it once; the ``flexjoint compare`` command uses threads of its
+own process, as ``sweep`` and ``montecarlo`` do).
 
 Written to the output folder (atomically): ``metrics.json`` (``runs``: one
 :meth:`SimResult.summary` entry per pair, named ``"controller+trigger"``;

@@ -291,10 +291,11 @@ def _scenario(args: argparse.Namespace, extra_sets: list[str] = ()):
     return cfg, job_source(args, sets)
 
 
-def _executor(args: argparse.Namespace, workers: int | None = None):
-    """The executor of ``--threads`` / ``--workers`` (or ``workers`` when given) / ``--scheduler``.
+def _executor(args: argparse.Namespace, slots: int | None = None):
+    """The executor of ``--threads`` / ``--workers`` / ``--scheduler``.
 
-    Neither ``--threads`` nor ``--workers`` (nor ``workers``): one thread per core
+    Neither ``--threads`` nor ``--workers``: threads, ``slots`` of them when
+    given (compare: no more than its runs), else one per core
     (:func:`~flexjoint.jobs.executor.make_executor`).
     """
     if args.connect_timeout is None or not args.connect_timeout > 0:
@@ -304,7 +305,9 @@ def _executor(args: argparse.Namespace, workers: int | None = None):
     threads = getattr(args, "threads", None)
     if threads is not None and args.workers is not None:
         raise ConfigError("--threads", "and --workers are two ways to run at once; give one")
-    return make_executor(None if threads is not None else workers or args.workers, args.scheduler,
+    if threads is None and args.workers is None and slots is not None and not args.scheduler:
+        threads = slots
+    return make_executor(None if threads is not None else args.workers, args.scheduler,
                          connect_timeout=args.connect_timeout, threads=threads)
 
 
@@ -493,9 +496,10 @@ def _add_compare(subparsers: Any) -> None:
                         f"available: {','.join(TRIGGERS)}")
     p.add_argument("--t-end", type=float, metavar="T", help="horizon, s (default: the scenario's)")
     p.add_argument("--workers", type=int, metavar="W",
-                   help="worker processes (default: one per CPU; 1 = in this process)")
+                   help="run on W worker processes instead of threads (1 = in this process)")
     p.add_argument("--threads", type=int, metavar="T",
-                   help="run T batches at once on threads of this process instead of --workers")
+                   help="run T batches at once on threads of this process (the default: one per "
+                        "CPU, at most one per run)")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="run on a dask.distributed scheduler, e.g. tcp://host:8786 (the executor "
                         "of sweep and montecarlo)")
@@ -568,7 +572,7 @@ def _cmd_compare(args: Any) -> int:
     n_runs = len(compare.build_specs(base, pairs, sweep_points=args.sweep_points,
                                      frontier=not args.no_frontier))
     try:
-        with _executor(args, args.workers or max(1, min(default_workers(), n_runs))) as ex:
+        with _executor(args, max(1, min(default_workers(), n_runs))) as ex:
             res = compare.run_compare(base, pairs, executor=ex, sweep_points=args.sweep_points,
                                       frontier=not args.no_frontier, equal_terms=not args.unequal,
                                       rms_tolerance=args.rms_tolerance,

@@ -18,9 +18,9 @@ Executors:
   ``threads=True`` the tasks go on ``workers`` threads of this process
   instead: the compiled engine releases the GIL, so the runs go on at the
   same time with one process, one import and one compilation (the Python
-  around each run, about 1 to 2 % of it, takes turns; MuJoCo runs take
+  around each run, about 1 to 2 % of it, takes turns; single-link MuJoCo runs take
   turns whole, :data:`flexjoint.plants.mujoco_state.MUJOCO_LOCK`).
-  :func:`make_executor` (the ``sweep``, ``montecarlo`` and ``tune``
+  :func:`make_executor` (the ``sweep``, ``montecarlo``, ``tune`` and ``compare``
   commands) uses threads unless given ``workers``; ``LocalExecutor()``
   itself uses processes unless given ``threads=True``;
 * :class:`DaskExecutor` - a running ``dask.distributed`` scheduler
