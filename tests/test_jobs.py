@@ -423,6 +423,16 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, needle):
     assert not out.exists()  # nothing written
 
 
+@pytest.mark.parametrize("extra", [["--threads", "0"], ["--threads", "2", "--workers", "2"]])
+def test_suite_takes_the_jobs_executor_flags(tmp_path, capsys, extra):
+    out = tmp_path / "o"
+    assert main(["suite", "--design", "paper-tuned-v1", "--n-random", "1", "--out", str(out),
+                 *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("flexjoint: error: --threads")
+    assert not out.exists()
+
+
 def test_unreachable_scheduler_exit_code_from_a_process(tmp_path):
     p = subprocess.run(
         [sys.executable, "-m", "flexjoint", "montecarlo", "--preset", "pd-v1", "--n", "2",

@@ -34,6 +34,7 @@ import numpy as np
 
 from .config import Config, config_to_dict
 from .errors import ConfigError
+from .jobs.cli import add_executor_args
 from .plant_suite import (
     DEFAULT_SUITE,
     TARGETS,
@@ -252,10 +253,7 @@ def add_cli(subparsers: Any) -> None:
                    help=f"suite id (default {DEFAULT_SUITE})")
     p.add_argument("--t-end", type=float, default=None, metavar="S", help="horizon, s (default: the suite's)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--workers", type=int, default=None, metavar="W")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS")
-    p.add_argument("--connect-timeout", type=float, default=5.0, metavar="SECONDS")
-    p.add_argument("--batch-size", type=int, default=None, metavar="RUNS")
+    add_executor_args(p)
     p.add_argument("--resume", action="store_true", help="continue the suite in --out")
     p.add_argument("--max-runs", type=int, default=None, metavar="M")
     p.add_argument("--no-progress", action="store_true")

@@ -42,19 +42,12 @@ from .store import ResultStore
 from .sweep import sweep_job
 from .tune import tune, write_tune
 
-__all__ = ["add_cli", "job_source"]
+__all__ = ["add_cli", "add_executor_args", "job_source"]
 
 
-def _add_common(p: argparse.ArgumentParser, *, resumable: bool = True) -> None:
-    add_scenario_args(p)
-    p.add_argument(
-        "--seed",
-        type=int,
-        required=True,
-        metavar="S",
-        help="seed of the job (random designs, Monte Carlo draws, the search)",
-    )
-    add_out_arg(p)
+def add_executor_args(p: argparse.ArgumentParser) -> None:
+    """``--workers``, ``--threads``, ``--scheduler``, ``--connect-timeout``, ``--batch-size``
+    (read by :func:`_executor`): the batch jobs' and ``flexjoint suite``'s."""
     p.add_argument(
         "--workers",
         type=int,
@@ -90,6 +83,19 @@ def _add_common(p: argparse.ArgumentParser, *, resumable: bool = True) -> None:
         metavar="RUNS",
         help="runs per task (default: about 4 tasks per worker, at most 50 runs)",
     )
+
+
+def _add_common(p: argparse.ArgumentParser, *, resumable: bool = True) -> None:
+    add_scenario_args(p)
+    p.add_argument(
+        "--seed",
+        type=int,
+        required=True,
+        metavar="S",
+        help="seed of the job (random designs, Monte Carlo draws, the search)",
+    )
+    add_out_arg(p)
+    add_executor_args(p)
     if resumable:
         p.add_argument(
             "--resume",
