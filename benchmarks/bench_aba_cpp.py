@@ -46,6 +46,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from bench_multijoint import _fd_loop, timed  # this folder: the UR5 micro loop, the timer
 from flexjoint.robots import models
 from flexjoint.robots.chain import forward_dynamics
 
@@ -165,25 +166,10 @@ def run_cpp(exe: Path, states: np.ndarray, repeat: int) -> tuple[float, float, n
     return f[0], f[1], np.array(f[2:-1])
 
 
-@njit(cache=True, _nrt=False)  # as the engine calls it: no reference counting
-def _fd_same(c, q, v, tau, qdd, count):
-    for _ in range(count):
-        forward_dynamics(c, q, v, tau, qdd)
-
-
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)  # as bench_multijoint's _fd_loop, over the random states
 def _fd_states(c, qs, v, tau, qdd, count):
     for i in range(count):
         forward_dynamics(c, qs[i % qs.shape[0]], v, tau, qdd)
-
-
-def best_cpu(fn, repeat: int) -> float:
-    out = []
-    for _ in range(repeat):
-        c0 = time.process_time()
-        fn()
-        out.append(time.process_time() - c0)
-    return min(out)
 
 
 def main() -> None:
@@ -233,13 +219,13 @@ def main() -> None:
         for _ in range(count):
             pin.aba(model, data, q, v, tau)
 
-    py = best_cpu(py_loop, args.repeat) / count
+    py = timed(py_loop, args.repeat)[1] / count
 
     c = models.ur5().record().rigid
-    _fd_same(c, q, v, tau, qdd, 10)
+    _fd_loop(c, q, v, tau, qdd, 10)
     _fd_states(c, states, v, tau, qdd, 10)
-    fj_same = best_cpu(lambda: _fd_same(c, q, v, tau, qdd, COUNT), args.repeat) / COUNT
-    fj_var = best_cpu(lambda: _fd_states(c, states, v, tau, qdd, COUNT), args.repeat) / COUNT
+    fj_same = timed(lambda: _fd_loop(c, q, v, tau, qdd, COUNT), args.repeat)[1] / COUNT
+    fj_var = timed(lambda: _fd_states(c, states, v, tau, qdd, COUNT), args.repeat)[1] / COUNT
     forward_dynamics(c, q, v, tau, qdd)
     print(f"  flexjoint: max |qdd - pin.aba| at the same state: "
           f"{np.max(np.abs(qdd - pin.aba(model, data, q, v, tau))):.1e}")

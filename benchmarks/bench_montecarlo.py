@@ -310,21 +310,16 @@ def mode_pool(a: argparse.Namespace) -> None:
         if not a.no_dask:
             from distributed import LocalCluster
 
-            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster:
-                with DaskExecutor(cluster.scheduler_address) as dx:
-                    timed(warm, dx, folder, "warm-d", batch_size=1)
-                    td, _ = timed(small, dx, folder, "dask")
-            print(f"{m} runs on a Dask LocalCluster (2 processes x 1 thread): {td:.2f} s "
-                  f"({m / td:.2f} runs/s); overhead over the local pool "
-                  f"{1e3 * (td - t2) / m:+.1f} ms per run")
-            with LocalCluster(n_workers=1, threads_per_worker=2, processes=True,
-                              dashboard_address=None) as cluster:
-                with DaskExecutor(cluster.scheduler_address) as dx:
-                    timed(warm, dx, folder, "warm-d1", batch_size=1)
-                    td1, _ = timed(small, dx, folder, "dask1x2")
-            print(f"{m} runs on a Dask LocalCluster (1 process x 2 threads): {td1:.2f} s "
-                  f"({m / td1:.2f} runs/s): speed-up over in-process {t1 / td1:.2f}x")
+            for procs, threads in ((2, 1), (1, 2)):
+                tag = f"dask{procs}x{threads}"
+                with LocalCluster(n_workers=procs, threads_per_worker=threads, processes=True,
+                                  dashboard_address=None) as cluster:
+                    with DaskExecutor(cluster.scheduler_address) as dx:
+                        timed(warm, dx, folder, f"warm-{tag}", batch_size=1)
+                        td, _ = timed(small, dx, folder, tag)
+                print(f"{m} runs on a Dask LocalCluster ({procs} x {threads}, processes x threads): "
+                      f"{td:.2f} s ({m / td:.2f} runs/s): speed-up over in-process {t1 / td:.2f}x, "
+                      f"overhead over the local pool {1e3 * (td - t2) / m:+.1f} ms per run")
 
 
 def mode_executors(a: argparse.Namespace) -> None:
@@ -332,23 +327,27 @@ def mode_executors(a: argparse.Namespace) -> None:
     w = a.workers
     ways = [("--workers 1", ["--workers", "1"]), (f"--workers {w}", ["--workers", str(w)]),
             (f"--threads {w}", ["--threads", str(w)])]
-    base = ["montecarlo", "--preset", a.preset, "--n", str(a.n), "--seed", str(a.seed),
-            "--no-progress", "--no-figures", *sum((["--set", s] for s in a.sets), [])]
+
+    def command(n: int) -> list[str]:
+        return ["montecarlo", "--preset", a.preset, "--n", str(n), "--seed", str(a.seed),
+                "--no-progress", "--no-figures", *sum((["--set", s] for s in a.sets), [])]
+
+    def key(name: str) -> str:  # a folder name for a way
+        return name.replace(" ", "")
+
     src = ROOT / "src"
-    print(f"flexjoint {' '.join(base)} [way] --out DIR; this tree; {a.repeat} rounds in turn")
+    print(f"flexjoint {' '.join(command(a.n))} [way] --out DIR; this tree; {a.repeat} rounds in turn")
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        cli_run(src, [*base[:4], "2", *base[5:], "--workers", "1", "--out", str(folder / "warm")])
-        caches = [("warm", None)] + ([("empty", "cold")] if a.cold else [])
+        cli_run(src, [*command(2), "--workers", "1", "--out", str(folder / "warm")])
+        caches = [("warm", False)] + ([("empty", True)] if a.cold else [])
         times: dict[tuple[str, str], list[tuple[float, float]]] = {}
         for r in range(a.repeat):
-            for cache, tag in caches:
+            for cache, empty in caches:
                 for name, argv in ways:
-                    out = folder / f"{cache}-{name.replace(' ', '')}-{r}"
-                    env = None
-                    if tag:
-                        env = {"XDG_CACHE_HOME": str(folder / f"cache-{name.replace(' ', '')}-{r}")}
-                    wall, cpu = cli_run(src, [*base, *argv, "--out", str(out)], env)
+                    out = folder / f"{cache}-{key(name)}-{r}"
+                    env = {"XDG_CACHE_HOME": str(folder / f"cache-{key(name)}-{r}")} if empty else None
+                    wall, cpu = cli_run(src, [*command(a.n), *argv, "--out", str(out)], env)
                     times.setdefault((cache, name), []).append((wall, cpu))
                     print(f"  round {r + 1}, {cache} cache, {name}: {wall:.2f} s wall, {cpu:.2f} s CPU "
                           f"(load {load()})")
@@ -359,9 +358,9 @@ def mode_executors(a: argparse.Namespace) -> None:
                 best = min(times[(cache, name)])
                 print(f"  {cache:5s} cache  {name:12s} {best[0]:7.2f} s  {best[1]:7.2f} s CPU  "
                       f"speed-up over --workers 1: {one / best[0]:.2f}x")
-        ref = folder / f"warm-{ways[0][0].replace(' ', '')}-0"
+        ref = folder / f"warm-{key(ways[0][0])}-0"
         for name, _ in ways[1:]:
-            ok, text = same_rows(ref, folder / f"warm-{name.replace(' ', '')}-0")
+            ok, text = same_rows(ref, folder / f"warm-{key(name)}-0")
             print(f"rows of {name} = rows of --workers 1: {ok} ({text})")
 
 

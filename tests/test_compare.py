@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import flexjoint as fj
-from flexjoint.cli import main
+from flexjoint.cli import build_parser, main
 from flexjoint.compare import (
     COMPARE_CONTROLLERS,
     COMPARE_TRIGGERS,
@@ -23,6 +23,7 @@ from flexjoint.compare import (
 )
 from flexjoint.errors import ConfigError
 from flexjoint.frontier import frontier_config, frontier_updates_at
+from flexjoint.jobs.cli import _executor
 
 
 def test_default_pairs_are_the_cross():
@@ -245,9 +246,6 @@ def test_compare_runs_on_the_jobs_executors_with_the_same_numbers(tmp_path, caps
                  "--triggers", "fixed", "--sweep-points", "3", "--no-frontier", "--no-progress",
                  "--out", str(threads)]) == 0
     assert "--threads" not in (threads / "COMPARE.md").read_text()  # the defaults are not echoed
-    from flexjoint.cli import build_parser
-    from flexjoint.jobs.cli import _executor
-
     ex = _executor(build_parser().parse_args(["compare", "--out", "x"]), 2)
     assert (ex.threads, ex.workers) == (True, 2)
     ex = _executor(build_parser().parse_args(["compare", "--out", "x", "--workers", "2"]), 2)

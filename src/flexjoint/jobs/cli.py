@@ -309,12 +309,10 @@ def _executor(args: argparse.Namespace, slots: int | None = None):
     if args.scheduler is not None and not args.scheduler.strip():
         raise ConfigError("--scheduler", "must be an address like tcp://host:8786")
     threads = getattr(args, "threads", None)
-    if threads is not None and args.workers is not None:
-        raise ConfigError("--threads", "and --workers are two ways to run at once; give one")
     if threads is None and args.workers is None and slots is not None and not args.scheduler:
         threads = slots
-    return make_executor(None if threads is not None else args.workers, args.scheduler,
-                         connect_timeout=args.connect_timeout, threads=threads)
+    return make_executor(args.workers, args.scheduler, connect_timeout=args.connect_timeout,
+                         threads=threads)
 
 
 def _run_job(args: argparse.Namespace, job) -> tuple[int, Any]:

@@ -304,7 +304,7 @@ class LocalExecutor:
         (compiled code cannot be interrupted; a batch task checks
         :func:`raise_if_stopped` between runs); unfinished batches are not
         written. The ``flexjoint`` command does not wait for those runs: once
-        it has unwound it ends the process (:func:`flexjoint.cli.main`).
+        it has unwound it ends the process (:func:`flexjoint.cli.console_main`).
     """
 
     def __init__(self, workers: int | None = None, *, threads: bool = False) -> None:
@@ -493,7 +493,8 @@ def make_executor(
 ) -> LocalExecutor | DaskExecutor:
     """A :class:`DaskExecutor` when ``scheduler`` is given, else a :class:`LocalExecutor`:
     ``threads`` threads of this process when given, ``workers`` processes when given, else one
-    thread per core (docs/scale.md: faster than processes on every job measured)."""
+    thread per core (docs/scale.md: faster than processes on every job measured with a warm
+    cache). ``threads`` with ``workers`` or ``scheduler`` is an error naming ``--threads``."""
     if scheduler:
         if threads is not None:
             raise ConfigError("--threads", "runs on this machine; it cannot be combined with --scheduler")
