@@ -256,6 +256,9 @@ def test_saturated_tail_error_against_scipy(rates, recovers):
         assert e > 0.5 and unsat < 0.05
 
 
+# scipy evaluates the response through ss2tf, whose numerator has leading coefficients of
+# round-off size here; it warns about them, and the 1e-9 agreement below is the check
+@pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
 def test_batched_predicted_errors_against_scipy_frequency_response():
     """The scan's batched |H(jw) - 1| sum against scipy's frequency response of each closed loop."""
     from scipy.signal import freqresp
