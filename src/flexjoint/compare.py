@@ -72,7 +72,7 @@ from .controllers.decentralised import Decentralised
 from .errors import ConfigError
 from .frontier import DEFAULT_DELTAS, frontier_configs, frontier_points, frontier_updates_at
 from .io import atomic_dir, write_json_atomic, write_text_atomic
-from .jobs.executor import LocalExecutor, auto_batch_size, chunks, default_workers, raise_if_stopped
+from .jobs.executor import LocalExecutor, auto_batch_size, chunks, default_workers, each_until_stopped
 from .triggers import TRIGGERS
 from .triggers.actuators import PerActuator, VectorTrigger
 
@@ -346,13 +346,9 @@ def run_compare_batch(specs: Sequence[CompareRun]) -> list[tuple[dict[str, Any],
     """One executor task: the specs of a batch, simulated one after the other.
 
     On a thread executor being closed (Ctrl-C) it stops between two runs
-    (:func:`flexjoint.jobs.executor.raise_if_stopped`).
+    (:func:`flexjoint.jobs.executor.each_until_stopped`).
     """
-    out = []
-    for s in specs:
-        raise_if_stopped()
-        out.append(run_one_compare(s))
-    return out
+    return each_until_stopped(run_one_compare, specs)
 
 
 @dataclass

@@ -45,9 +45,10 @@ from .tune import tune, write_tune
 __all__ = ["add_cli", "add_executor_args", "job_source"]
 
 
-def add_executor_args(p: argparse.ArgumentParser) -> None:
-    """``--workers``, ``--threads``, ``--scheduler``, ``--connect-timeout``, ``--batch-size``
-    (read by :func:`_executor`): the batch jobs' and ``flexjoint suite``'s."""
+def add_executor_args(p: argparse.ArgumentParser, *, batch_size: bool = True) -> None:
+    """``--workers``, ``--threads``, ``--scheduler``, ``--connect-timeout`` (read by
+    :func:`_executor`) and, with ``batch_size``, ``--batch-size``: the batch jobs',
+    ``flexjoint suite``'s and ``flexjoint compare``'s."""
     p.add_argument(
         "--workers",
         type=int,
@@ -76,13 +77,14 @@ def add_executor_args(p: argparse.ArgumentParser) -> None:
         metavar="SECONDS",
         help="how long to wait for the scheduler (default 5 s)",
     )
-    p.add_argument(
-        "--batch-size",
-        type=int,
-        default=None,
-        metavar="RUNS",
-        help="runs per task (default: about 4 tasks per worker, at most 50 runs)",
-    )
+    if batch_size:
+        p.add_argument(
+            "--batch-size",
+            type=int,
+            default=None,
+            metavar="RUNS",
+            help="runs per task (default: about 4 tasks per worker, at most 50 runs)",
+        )
 
 
 def _add_common(p: argparse.ArgumentParser, *, resumable: bool = True) -> None:
@@ -308,7 +310,7 @@ def _executor(args: argparse.Namespace, slots: int | None = None):
         raise ConfigError("--connect-timeout", f"must be > 0 (got {args.connect_timeout!r})")
     if args.scheduler is not None and not args.scheduler.strip():
         raise ConfigError("--scheduler", "must be an address like tcp://host:8786")
-    threads = getattr(args, "threads", None)
+    threads = args.threads
     if threads is None and args.workers is None and slots is not None and not args.scheduler:
         threads = slots
     return make_executor(args.workers, args.scheduler, connect_timeout=args.connect_timeout,
@@ -499,16 +501,7 @@ def _add_compare(subparsers: Any) -> None:
                    help=f"trigger rules (default: {','.join(compare.COMPARE_TRIGGERS)}); "
                         f"available: {','.join(TRIGGERS)}")
     p.add_argument("--t-end", type=float, metavar="T", help="horizon, s (default: the scenario's)")
-    p.add_argument("--workers", type=int, metavar="W",
-                   help="run on W worker processes instead of threads (1 = in this process)")
-    p.add_argument("--threads", type=int, metavar="T",
-                   help="run T batches at once on threads of this process (the default: one per "
-                        "CPU, at most one per run)")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="run on a dask.distributed scheduler, e.g. tcp://host:8786 (the executor "
-                        "of sweep and montecarlo)")
-    p.add_argument("--connect-timeout", type=float, default=5.0, metavar="SECONDS",
-                   help="how long to wait for the scheduler (default 5 s)")
+    add_executor_args(p, batch_size=False)  # threads by default: one per CPU, at most one per run
     p.add_argument("--sweep-points", type=int, default=5, metavar="N",
                    help="points per threshold sweep, 1/4 to 4 times the threshold (0: none; "
                         "default 5)")

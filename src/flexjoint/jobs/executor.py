@@ -18,7 +18,7 @@ Executors:
   ``threads=True`` the tasks go on ``workers`` threads of this process
   instead: the compiled engine releases the GIL, so the runs go on at the
   same time with one process, one import and one compilation (the Python
-  around each run, about 1 to 2 % of it, takes turns; single-link MuJoCo runs take
+  around each run, a small part of it (docs/scale.md), takes turns; single-link MuJoCo runs take
   turns whole, :data:`flexjoint.plants.mujoco_state.MUJOCO_LOCK`).
   :func:`make_executor` (the ``sweep``, ``montecarlo``, ``tune`` and ``compare``
   commands) uses threads unless given ``workers``; ``LocalExecutor()``
@@ -64,7 +64,7 @@ __all__ = [
     "run_one",
     "run_batch",
     "BatchStopped",
-    "raise_if_stopped",
+    "each_until_stopped",
     "LocalExecutor",
     "DaskExecutor",
     "make_executor",
@@ -245,22 +245,24 @@ def run_batch(
     batch is not written and ``--resume`` reruns it).
     """
     runner = BatchRunner()
-    rows = []
-    for s in specs:
-        raise_if_stopped()
-        rows.append(run_one(base, s, columns, source, runner))
-    return rows
+    return each_until_stopped(lambda s: run_one(base, s, columns, source, runner), specs)
 
 
-def raise_if_stopped() -> None:
-    """Raise :class:`BatchStopped` on a thread of a :class:`LocalExecutor` that is being closed.
+def each_until_stopped(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+    """``[fn(x) for x in items]``, one after the other: a batch task's loop.
 
-    A batch task calls it between two runs (the runs themselves are compiled
-    code, which cannot be interrupted); elsewhere it does nothing.
+    Before each item it raises :class:`BatchStopped` when this is a thread of
+    a :class:`LocalExecutor` that is being closed (Ctrl-C); the items
+    themselves are compiled runs, which cannot be interrupted. Elsewhere
+    (in-process, a worker process, Dask) it never stops.
     """
-    stop = getattr(_THREAD_STATE, "stop", None)
-    if stop is not None and stop.is_set():
-        raise BatchStopped("the executor was closed")
+    out = []
+    for x in items:
+        stop = getattr(_THREAD_STATE, "stop", None)
+        if stop is not None and stop.is_set():
+            raise BatchStopped("the executor was closed")
+        out.append(fn(x))
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -301,8 +303,8 @@ class LocalExecutor:
         Run the tasks on ``workers`` threads of this process instead of
         worker processes (the compiled engine releases the GIL). After a
         Ctrl-C (``close(kill=True)``) each thread stops after its current run
-        (compiled code cannot be interrupted; a batch task checks
-        :func:`raise_if_stopped` between runs); unfinished batches are not
+        (compiled code cannot be interrupted; a batch task runs its
+        items through :func:`each_until_stopped`); unfinished batches are not
         written. The ``flexjoint`` command does not wait for those runs: once
         it has unwound it ends the process (:func:`flexjoint.cli.console_main`).
     """
